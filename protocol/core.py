@@ -1,0 +1,222 @@
+"""The agent core: one agent's state machine under the sampled-data semantics.
+
+Driven only by :meth:`AgentCore.advance`, :meth:`AgentCore.control` and
+:meth:`AgentCore.receive`; it knows no clock and no transport, so the
+reference simulator and the network agent run the very same code
+(DESIGN.md sections 2, 3 and 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.matrices import block_of
+from protocol.model import Model
+
+DEFAULT_HISTORY = 1024
+
+
+@dataclass(frozen=True, eq=False)
+class Record:
+    """Content of one event of agent ``agent`` (1-based): stamp, state, predictor."""
+
+    agent: int
+    seq: int
+    step: int
+    x: np.ndarray
+    theta: np.ndarray
+
+    @property
+    def zeta(self) -> np.ndarray:
+        return np.concatenate([self.x, self.theta])
+
+
+@dataclass
+class Counters:
+    """What a run must show per agent (DESIGN.md section 7)."""
+
+    events: int = 0
+    late: int = 0
+    stale: int = 0
+    superseded: int = 0
+    applied: int = 0
+    event_steps: list[int] = field(default_factory=list)
+
+
+class AgentCore:
+    """One agent: plant, own record, received records, predictor, trigger, control.
+
+    Parameters
+    ----------
+    model : Model
+        Matrices of the scenario under its rule.
+    agent_id : int
+        1-based id.
+    history : int
+        Steps of own ``x_i`` and ``thetahat_i`` kept to apply late records exactly.
+    """
+
+    def __init__(self, model: Model, agent_id: int, history: int = DEFAULT_HISTORY) -> None:
+        sc = model.scenario
+        if not 1 <= agent_id <= model.N:
+            raise ValueError(f"agent_id: expected 1..{model.N}, found {agent_id}")
+        self.model, self.id, self.k = model, agent_id, agent_id - 1
+        self.n, self.H = model.n, history
+        self.delay, self.h = sc.run.delay, sc.run.h
+        self.sigma = sc.run.sigma
+        self.periodic = sc.trigger.rule == "periodic"
+        self.rng = np.random.default_rng([sc.run.seed, agent_id])
+        self.in_nb = sc.graph.in_neighbours(self.k)
+        self.weights = {j: float(model.adj[self.k, j]) for j in self.in_nb}
+        self.degree = sum(self.weights.values())
+        self.phi_own = model.record_step(self.k)
+        self.phi_rec = {j: model.record_step(j) for j in self.in_nb}
+        self.phi_theta = model.theta_step(self.k) if model.has_theta else None
+        self.s = 0
+        self.x = np.array(sc.x0[self.k], dtype=float)
+        self.u = np.zeros(model.m)
+        self.hist_x = np.zeros((history, self.n))
+        self.hist_theta = np.zeros((history, model.theta_size))
+        self.resets: dict[int, dict[int, np.ndarray]] = {}
+        self.own = np.zeros(self.n + model.theta_size)
+        self.seq = -1
+        self.recv: dict[int, np.ndarray] = {}
+        self.recv_seq: dict[int, int] = {}
+        self.pending: list[Record] = []
+        self.counters = Counters()
+        self.error_norm = 0.0
+        self.threshold = model.threshold(0)
+
+    # ---- t = 0 ---------------------------------------------------------------
+    def initial_record(self, theta0: np.ndarray | None = None) -> Record:
+        """The event every agent has at t = 0, with ``thetahat_i(0)`` from the handshake."""
+        theta = np.zeros(self.model.theta_size) if theta0 is None else np.asarray(theta0, float)
+        if theta.shape != (self.model.theta_size,):
+            raise ValueError(f"theta0: expected shape ({self.model.theta_size},), found {theta.shape}")
+        self.hist_x[0] = self.x
+        self.hist_theta[0] = theta
+        return self._event()
+
+    def receive_initial(self, rec: Record) -> None:
+        """An in-neighbour's t = 0 record: known before the start, never late."""
+        j = rec.agent - 1
+        if j in self.weights:
+            self.recv[j], self.recv_seq[j] = rec.zeta, rec.seq
+
+    def begin(self) -> None:
+        """Compute ``u_i(0)``; every in-neighbour's initial record must be known."""
+        missing = [j + 1 for j in self.in_nb if j not in self.recv]
+        if missing:
+            raise RuntimeError(f"agent {self.id}: no initial record from agents {missing}")
+        self._control()
+
+    # ---- one boundary ----------------------------------------------------------
+    def receive(self, rec: Record) -> None:
+        """Queue an in-neighbour's record; it is applied at its due boundary."""
+        if rec.agent - 1 in self.weights:
+            self.pending.append(rec)
+
+    def advance(self) -> Record | None:
+        """Phases 1-4 of boundary ``s + 1``: plant, propagate, apply due records, trigger."""
+        m = self.model
+        x = m.Ad @ self.x + m.Bd @ self.u
+        if self.sigma > 0:
+            x = x + self.sigma * np.sqrt(self.h) * self.rng.standard_normal(self.n)
+        self.x = x
+        self.s += 1
+        self.own = self.phi_own @ self.own
+        for j in self.recv:
+            self.recv[j] = self.phi_rec[j] @ self.recv[j]
+        row = self.s % self.H
+        self.hist_x[row] = x
+        if self.phi_theta is not None:
+            self.hist_theta[row] = self.phi_theta @ self.hist_theta[(self.s - 1) % self.H]
+        self._apply_due(self.s - self.delay)
+        self.error_norm = float(np.linalg.norm(self.own[:self.n] - x))
+        self.threshold = m.threshold(self.s)
+        if self.periodic or self.error_norm >= self.threshold:
+            self.counters.events += 1
+            self.counters.event_steps.append(self.s)
+            return self._event()
+        return None
+
+    def control(self) -> None:
+        """Phase 5: with ``delay = 0`` first apply this boundary's records, then ``u_i``."""
+        if self.delay == 0:
+            self._apply_due(self.s)
+        self._control()
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Current ``thetahat_i``."""
+        return self.hist_theta[self.s % self.H]
+
+    def xhat(self) -> np.ndarray:
+        """Own predicted state ``xhat_i`` from the own last record."""
+        return self.own[:self.n]
+
+    # ---- internals -------------------------------------------------------------
+    def _event(self) -> Record:
+        self.seq += 1
+        theta = self.theta.copy()
+        self.own = np.concatenate([self.x, theta])
+        return Record(self.id, self.seq, self.s, self.x.copy(), theta)
+
+    def _control(self) -> None:
+        xhat = self.own[:self.n]
+        acc = self.degree * xhat
+        for j, a in self.weights.items():
+            acc = acc - a * self.recv[j][:self.n]
+        self.u = self.model.K @ acc
+
+    def _apply_due(self, due: int) -> None:
+        ready = [r for r in self.pending if r.step <= due]
+        if not ready:
+            return
+        self.pending = [r for r in self.pending if r.step > due]
+        ready.sort(key=lambda r: (r.step, r.agent))
+        replay_from = None
+        for rec in ready:
+            if self._apply(rec) and self.phi_theta is not None:
+                replay_from = rec.step if replay_from is None else min(replay_from, rec.step)
+        if replay_from is not None:
+            self._replay(replay_from)
+
+    def _apply(self, rec: Record) -> bool:
+        j = rec.agent - 1
+        if rec.seq <= self.recv_seq.get(j, -1):
+            self.counters.superseded += 1
+            return False
+        zeta = rec.zeta
+        for _ in range(self.s - rec.step):
+            zeta = self.phi_rec[j] @ zeta
+        self.recv[j], self.recv_seq[j] = zeta, rec.seq
+        self.counters.applied += 1
+        if self.s > rec.step + self.delay:
+            self.counters.late += 1
+        if self.phi_theta is None:
+            return False
+        if self.s - rec.step >= self.H - 1:
+            # too old for the history: the block is set now, from the prediction
+            self.counters.stale += 1
+            self._set_block(self.s, j, self.x - zeta[:self.n])
+            return False
+        self.resets.setdefault(rec.step, {})[j] = rec.x
+        return True
+
+    def _set_block(self, step: int, j: int, value: np.ndarray) -> None:
+        b = block_of(self.k, j) * self.n
+        self.hist_theta[step % self.H, b:b + self.n] = value
+
+    def _replay(self, start: int) -> None:
+        # the predictor is linear: re-running it from the oldest new stamp with every
+        # reset in stamp order is exact whatever order the records arrived in
+        for t in range(start, self.s + 1):
+            if t > start:
+                self.hist_theta[t % self.H] = self.phi_theta @ self.hist_theta[(t - 1) % self.H]
+            for j, xj in sorted(self.resets.get(t, {}).items()):
+                self._set_block(t, j, self.hist_x[t % self.H] - xj)
+        for old in [t for t in self.resets if t < self.s - self.H + 2]:
+            del self.resets[old]

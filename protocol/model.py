@@ -1,0 +1,83 @@
+"""The prediction model of each trigger rule: one-step maps of records and predictor.
+
+A record of agent j is the vector ``zeta_j``: ``[x_j; thetahat_j]`` under the
+predictor rules, ``[x_j]`` under the zero-input rules. Its prediction one step
+ahead is ``record_step(j) @ zeta_j``; the predictor ``thetahat_i`` advances by
+``theta_step(i)``. Every map is exact: an ``expm`` of the paper's generator,
+or for ``predictor-zoh`` the sampled-data loop itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+from protocol.design import resolve_gain
+from protocol.matrices import m_matrix, omega, zoh
+from protocol.scenario import Scenario
+
+PREDICTOR_RULES = ("predictor", "predictor-zoh")
+
+
+class Model:
+    """Matrices one scenario needs, computed once per agent and cached.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario; ``K`` is designed here when the file omits it.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        sc = resolve_gain(scenario)
+        self.scenario = sc
+        self.A, self.B, self.K = sc.system.A, sc.system.B, sc.system.K
+        self.BK = self.B @ self.K
+        self.adj = sc.graph.adjacency
+        self.N, self.n, self.m = sc.N, sc.n, sc.system.m
+        self.h = sc.run.h
+        self.rule = sc.trigger.rule
+        self.Ad, self.Bd = zoh(self.A, self.B, self.h)
+        self._record: dict[int, np.ndarray] = {}
+        self._theta: dict[int, np.ndarray] = {}
+
+    @property
+    def has_theta(self) -> bool:
+        """Whether records carry ``thetahat`` and agents run the predictor (9)."""
+        return self.rule in PREDICTOR_RULES
+
+    @property
+    def theta_size(self) -> int:
+        return (self.N - 1) * self.n if self.has_theta else 0
+
+    def _pair(self) -> tuple[np.ndarray, np.ndarray]:
+        # predictor-zoh models the loop the agents run: held input, one step at a time
+        if self.rule == "predictor-zoh":
+            return self.Ad, self.Bd @ self.K
+        return self.A, self.BK
+
+    def record_step(self, j: int) -> np.ndarray:
+        """One-step map of agent j's record (0-based j)."""
+        if j not in self._record:
+            if not self.has_theta:
+                self._record[j] = expm(self.A * self.h)
+            elif self.rule == "predictor-zoh":
+                Ad, BdK = self._pair()
+                self._record[j] = m_matrix(Ad, BdK, self.adj, j, self.theta_step(j))
+            else:
+                self._record[j] = expm(m_matrix(self.A, self.BK, self.adj, j) * self.h)
+        return self._record[j]
+
+    def theta_step(self, i: int) -> np.ndarray:
+        """One-step map of ``thetahat_i``: ``expm(Omega_i h)`` or ``Omega_i^d``."""
+        if i not in self._theta:
+            if self.rule == "predictor-zoh":
+                self._theta[i] = omega(*self._pair(), self.adj, i)
+            else:
+                self._theta[i] = expm(omega(self.A, self.BK, self.adj, i) * self.h)
+        return self._theta[i]
+
+    def threshold(self, step: int) -> float:
+        """Trigger threshold ``c0 + c1 exp(-alpha t)`` at boundary ``step``."""
+        tr = self.scenario.trigger
+        return tr.c0 + tr.c1 * float(np.exp(-tr.alpha * step * self.h))

@@ -1,0 +1,309 @@
+"""The scenario file: one TOML format for the reference and the network.
+
+Every value is converted and checked here, where it enters; everything past
+this module may assume shapes are right and numbers are finite.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from protocol.errors import ScenarioError
+
+RULES = ("predictor", "zero-input", "periodic", "predictor-zoh")
+INITS = ("relay", "neighbors")
+
+# section -> allowed keys; anything else in a file is an error
+SCHEMA: dict[str, tuple[str, ...]] = {
+    "system": ("A", "B", "K", "c"),
+    "graph": ("laplacian", "adjacency"),
+    "agents": ("x0",),
+    "trigger": ("rule", "c0", "c1", "alpha"),
+    "predictor": ("init",),
+    "run": ("h", "T", "delay", "seed", "sigma", "scale"),
+}
+TOP_LEVEL = ("name", "description")
+REQUIRED = {"system": ("A", "B"), "agents": ("x0",)}
+
+
+@dataclass(frozen=True, eq=False)
+class SystemSpec:
+    """Agent dynamics ``x' = A x + B u`` and the gain ``K``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray | None
+    c: float | None = None
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        return self.B.shape[1]
+
+
+@dataclass(frozen=True, eq=False)
+class GraphSpec:
+    """Directed graph: ``adjacency[i, j] > 0`` means i receives from j."""
+
+    adjacency: np.ndarray
+
+    @property
+    def N(self) -> int:
+        return self.adjacency.shape[0]
+
+    @property
+    def laplacian(self) -> np.ndarray:
+        adj = self.adjacency
+        return np.diag(adj.sum(axis=1)) - adj
+
+    def in_neighbours(self, i: int) -> tuple[int, ...]:
+        """0-based indices j with ``a_ij > 0``, ascending."""
+        return tuple(int(j) for j in np.flatnonzero(self.adjacency[i] > 0))
+
+    def out_neighbours(self, j: int) -> tuple[int, ...]:
+        """0-based indices i that receive from j, ascending."""
+        return tuple(int(i) for i in np.flatnonzero(self.adjacency[:, j] > 0))
+
+
+@dataclass(frozen=True)
+class TriggerSpec:
+    """Trigger rule and threshold ``c0 + c1 exp(-alpha t)``."""
+
+    rule: str = "predictor"
+    c0: float = 0.0
+    c1: float = 0.6
+    alpha: float = 0.4
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Sampled-data settings of a run."""
+
+    h: float = 0.01
+    T: float = 20.0
+    delay: int = 1
+    seed: int = 0
+    sigma: float = 0.0
+    scale: float = 1.0
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.T / self.h))
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A whole scenario; build with :func:`load` or :func:`from_mapping`."""
+
+    system: SystemSpec
+    graph: GraphSpec
+    x0: np.ndarray
+    trigger: TriggerSpec
+    init: str
+    run: RunSpec
+    name: str = "scenario"
+    description: str = ""
+
+    @property
+    def N(self) -> int:
+        return self.graph.N
+
+    @property
+    def n(self) -> int:
+        return self.system.n
+
+    def with_rule(self, rule: str) -> "Scenario":
+        """The same scenario under another trigger rule."""
+        _choice(rule, RULES, "trigger.rule")
+        return dataclasses.replace(self, trigger=dataclasses.replace(self.trigger, rule=rule))
+
+    def replace(self, *, trigger: Mapping[str, Any] | None = None,
+                run: Mapping[str, Any] | None = None, init: str | None = None) -> "Scenario":
+        """A copy with some trigger/run fields or the init mode changed."""
+        out = self
+        if trigger:
+            out = dataclasses.replace(out, trigger=dataclasses.replace(out.trigger, **trigger))
+        if run:
+            out = dataclasses.replace(out, run=dataclasses.replace(out.run, **run))
+        if init is not None:
+            out = dataclasses.replace(out, init=_choice(init, INITS, "predictor.init"))
+        return out
+
+
+def load(path: str | Path) -> Scenario:
+    """Read and check a scenario TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the field, the expected and the found value or shape.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError("file", "an existing scenario file", f"no file {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("file", "valid TOML", str(exc)) from None
+    data.setdefault("name", path.stem)
+    return from_mapping(data)
+
+
+def from_mapping(data: Mapping[str, Any]) -> Scenario:
+    """Build a :class:`Scenario` from an already parsed TOML mapping."""
+    _check_keys(data)
+    sys_d, graph_d = data["system"], data.get("graph", {})
+    A = _matrix(sys_d["A"], "system.A")
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise ScenarioError("system.A", "a square n x n matrix", f"shape {A.shape}")
+    B = _matrix(sys_d["B"], "system.B", rows=n)
+    K = _matrix(sys_d["K"], "system.K", rows=B.shape[1], cols=n) if "K" in sys_d else None
+    c = _number(sys_d["c"], "system.c", positive=True) if "c" in sys_d else None
+    graph = GraphSpec(_adjacency(graph_d))
+    x0 = _matrix(data["agents"]["x0"], "agents.x0", rows=graph.N, cols=n)
+    return Scenario(
+        system=SystemSpec(A, B, K, c), graph=graph, x0=x0,
+        trigger=_trigger(data.get("trigger", {})),
+        init=_choice(data.get("predictor", {}).get("init", "relay"), INITS, "predictor.init"),
+        run=_run(data.get("run", {})),
+        name=_string(data.get("name", "scenario"), "name"),
+        description=_string(data.get("description", ""), "description"),
+    )
+
+
+def _check_keys(data: Mapping[str, Any]) -> None:
+    for key, value in data.items():
+        if key in TOP_LEVEL:
+            continue
+        if key not in SCHEMA:
+            raise ScenarioError(key, f"one of the sections {sorted(SCHEMA)} or {list(TOP_LEVEL)}",
+                                "an unknown key")
+        if not isinstance(value, dict):
+            raise ScenarioError(key, "a [table]", type(value).__name__)
+        for sub in value:
+            if sub not in SCHEMA[key]:
+                raise ScenarioError(f"{key}.{sub}", f"one of {list(SCHEMA[key])}", "an unknown key")
+    for section, keys in REQUIRED.items():
+        for key in keys:
+            if key not in data.get(section, {}):
+                raise ScenarioError(f"{section}.{key}", "a value", "nothing (missing)")
+    graph = data.get("graph", {})
+    if ("laplacian" in graph) == ("adjacency" in graph):
+        raise ScenarioError("graph", "exactly one of graph.laplacian or graph.adjacency",
+                            f"{sorted(graph) or 'neither'}")
+
+
+def _shape_text(rows: int | None, cols: int | None) -> str:
+    return f"a {rows if rows is not None else 'r'} x {cols if cols is not None else 'c'} matrix"
+
+
+def _matrix(value: Any, field: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:
+    expected = _shape_text(rows, cols) + " of finite numbers"
+    if not isinstance(value, list) or not value or not all(isinstance(r, list) for r in value):
+        raise ScenarioError(field, expected + " (a list of rows)", repr(value)[:60])
+    widths = {len(r) for r in value}
+    if len(widths) != 1 or 0 in widths:
+        raise ScenarioError(field, expected, f"ragged rows of lengths {sorted(widths)}")
+    for r in value:
+        for v in r:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ScenarioError(field, expected, f"the entry {v!r}")
+    arr = np.array(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ScenarioError(field, expected, "a non-finite entry (nan or inf)")
+    if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
+        raise ScenarioError(field, _shape_text(rows, cols), f"shape {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _adjacency(graph_d: Mapping[str, Any]) -> np.ndarray:
+    if "adjacency" in graph_d:
+        adj = _matrix(graph_d["adjacency"], "graph.adjacency")
+        field = "graph.adjacency"
+    else:
+        lap = _matrix(graph_d["laplacian"], "graph.laplacian")
+        field = "graph.laplacian"
+    mat = adj if field == "graph.adjacency" else lap
+    N = mat.shape[0]
+    if mat.shape != (N, N) or N < 2:
+        raise ScenarioError(field, "a square N x N matrix with N >= 2", f"shape {mat.shape}")
+    if field == "graph.adjacency":
+        if np.any(adj < 0) or np.any(np.diag(adj) != 0):
+            raise ScenarioError(field, "entries >= 0 with a zero diagonal", "a negative or diagonal entry")
+        return adj
+    off = lap - np.diag(np.diag(lap))
+    if np.any(off > 0):
+        i, j = map(int, np.argwhere(off > 0)[0])
+        raise ScenarioError(field, "a Laplacian (off-diagonal entries <= 0)",
+                            f"l[{i + 1},{j + 1}] = {lap[i, j]:g}")
+    sums = lap.sum(axis=1)
+    if np.any(np.abs(sums) > 1e-9 * max(1.0, float(np.abs(lap).max()))):
+        i = int(np.argmax(np.abs(sums)))
+        raise ScenarioError(field, "a Laplacian (every row sums to 0)", f"row {i + 1} sums to {sums[i]:g}")
+    adj = -off
+    adj.setflags(write=False)
+    return adj
+
+
+def _number(value: Any, field: str, positive: bool = False, nonneg: bool = False) -> float:
+    kind = "a number > 0" if positive else "a number >= 0" if nonneg else "a number"
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(field, "a finite " + kind.removeprefix("a "), repr(value))
+    if (positive and value <= 0) or (nonneg and value < 0):
+        raise ScenarioError(field, kind, repr(value))
+    return float(value)
+
+
+def _integer(value: Any, field: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ScenarioError(field, f"an integer >= {minimum}", repr(value))
+    return int(value)
+
+
+def _string(value: Any, field: str) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(field, "a string", repr(value))
+    return value
+
+
+def _choice(value: Any, options: tuple[str, ...], field: str) -> str:
+    if value not in options:
+        raise ScenarioError(field, f"one of {list(options)}", repr(value))
+    return value
+
+
+def _trigger(d: Mapping[str, Any]) -> TriggerSpec:
+    base = TriggerSpec()
+    return TriggerSpec(
+        rule=_choice(d.get("rule", base.rule), RULES, "trigger.rule"),
+        c0=_number(d.get("c0", base.c0), "trigger.c0", nonneg=True),
+        c1=_number(d.get("c1", base.c1), "trigger.c1", positive=True),
+        alpha=_number(d.get("alpha", base.alpha), "trigger.alpha", positive=True),
+    )
+
+
+def _run(d: Mapping[str, Any]) -> RunSpec:
+    base = RunSpec()
+    spec = RunSpec(
+        h=_number(d.get("h", base.h), "run.h", positive=True),
+        T=_number(d.get("T", base.T), "run.T", positive=True),
+        delay=_integer(d.get("delay", base.delay), "run.delay", 0),
+        seed=_integer(d.get("seed", base.seed), "run.seed", 0),
+        sigma=_number(d.get("sigma", base.sigma), "run.sigma", nonneg=True),
+        scale=_number(d.get("scale", base.scale), "run.scale", positive=True),
+    )
+    if abs(spec.steps * spec.h - spec.T) > 1e-9 * spec.T:
+        raise ScenarioError("run.T", "a whole number of steps run.h", f"T/h = {spec.T / spec.h:g}")
+    return spec
