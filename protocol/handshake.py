@@ -100,7 +100,7 @@ class Handshake:
 
     def advance(self) -> None:
         """Use the current round's messages and move to the next round."""
-        msgs = self.inbox.pop(self.round)
+        msgs = self.inbox.pop(self.round, {})
         known_before = list(self.known)
         n = self.n
         for j in self.in_nb:

@@ -1,0 +1,1 @@
+"""etcnet supervisor: validates, launches, records, shows and reports runs."""

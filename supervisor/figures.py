@@ -1,0 +1,86 @@
+"""The figures of DESIGN.md section 7 (matplotlib, Agg backend, PNG files)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+MAX_PANELS = 6
+
+
+def states(t: np.ndarray, x: np.ndarray, path: Path, title: str = "State trajectories") -> Path:
+    """Paper Fig. 2: every component of every agent's state against time."""
+    n = x.shape[2]
+    fig, axes = plt.subplots(n, 1, figsize=(7, 2.4 * n), sharex=True, squeeze=False)
+    for k in range(n):
+        ax = axes[k, 0]
+        for i in range(x.shape[1]):
+            ax.plot(t, x[:, i, k], lw=1, label=f"agent {i + 1}")
+        ax.set_ylabel(f"$x_{{i{k + 1}}}$")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(ncol=min(6, x.shape[1]), fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def errors(t: np.ndarray, enorm: np.ndarray, threshold: np.ndarray,
+           event_steps: Sequence[Sequence[int]], path: Path,
+           title: str = "Measurement error and threshold") -> Path:
+    """Paper Fig. 3: ``||e_i||`` against the threshold, events marked."""
+    N = min(enorm.shape[1], MAX_PANELS)
+    fig, axes = plt.subplots(N, 1, figsize=(7, 1.6 * N), sharex=True, squeeze=False)
+    for i in range(N):
+        ax = axes[i, 0]
+        ax.plot(t, enorm[:, i], lw=0.8, label=r"$\|e_i\|$")
+        ax.plot(t, threshold, "k--", lw=0.8, label="threshold")
+        steps = np.asarray(event_steps[i], dtype=int)
+        if steps.size:
+            ax.plot(t[steps], enorm[steps, i], "r.", ms=3, label="event")
+        ax.set_ylabel(f"agent {i + 1}")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="upper right", ncol=3)
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def raster(event_times: Sequence[Sequence[float]], T: float, path: Path,
+           title: str = "Events (t = 0 omitted)") -> Path:
+    """One row per agent, one tick per event."""
+    N = len(event_times)
+    fig, ax = plt.subplots(figsize=(7, 0.35 * N + 1.2))
+    ax.eventplot([list(e) for e in event_times], lineoffsets=np.arange(1, N + 1), linelengths=0.7)
+    ax.set_yticks(np.arange(1, N + 1))
+    ax.set_ylabel("agent")
+    ax.set_xlim(0, T)
+    ax.set_xlabel("t (s)")
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def consensus(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: Path,
+              title: str = r"Consensus error $\|\delta(t)\|$") -> Path:
+    """``||delta(t)||`` on a log scale, one line per labelled run."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for label, (t, err) in curves.items():
+        ax.semilogy(t, np.maximum(err, 1e-18), lw=1, label=label)
+    ax.set_xlabel("t (s)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,91 @@
+"""The command line as a user meets it: clear one-line errors, exit code 2, JSON output."""
+
+import json
+import re
+
+import pytest
+
+from tests.conftest import SCENARIOS, etcnet
+
+PAPER = (SCENARIOS / "paper.toml").read_text()
+
+
+def _variant(tmp_path, old: str, new: str, name="bad.toml"):
+    text = PAPER
+    for o, n in zip(old.split("|"), new.split("|")):
+        assert o in text
+        text = text.replace(o, n, 1)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+BAD = {
+    "wrong shape of B": ("B = [[1.0], [1.0]]", "B = [[1.0, 0.0, 2.0]]", "system.B"),
+    "ragged A": ("A = [[0.0, 1.0], [-1.0, 0.0]]", "A = [[0.0, 1.0], [-1.0]]", "system.A"),
+    "x0 wrong count": ("x0 = [[0.4, 0.3], ", "x0 = [", "agents.x0"),
+    "not a Laplacian": ("[-1,  1,  0,  0,  0,  0],", "[-1,  2,  0,  0,  0,  0],", "graph.laplacian"),
+    # {1, 4} and {5, 6} then only hear each other
+    "no spanning tree": ("[ 3,  0,  0, -1, -1, -1],|[ 0,  0,  0, -1,  1,  0],",
+                         "[ 1,  0,  0, -1,  0,  0],|[ 0,  0,  0,  0,  1, -1],", "graph.spanning_tree"),
+    "NaN in K": ("K = [[-2.2, -1.1]]", "K = [[nan, -1.1]]", "system.K"),
+    "unknown key": ("sigma = 0.0", "sigma = 0.0\nsigmaa = 1.0", "run.sigmaa"),
+    "alpha out of bound": ("alpha = 0.4", "alpha = 0.5", "trigger.alpha"),
+    "unknown rule": ('rule = "predictor"', 'rule = "magic"', "trigger.rule"),
+    "T not a whole number of steps": ("T = 20.0", "T = 20.005", "run.T"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_scenario_gives_one_clear_line_and_exit_2(tmp_path, case):
+    old, new, field = BAD[case]
+    res = etcnet("simulate", str(_variant(tmp_path, old, new)))
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert "Traceback" not in res.stderr
+    assert field in lines[0] and lines[0].startswith("etcnet: ")
+
+
+def test_wrong_shape_names_expected_and_found(tmp_path):
+    res = etcnet("check", str(_variant(tmp_path, "B = [[1.0], [1.0]]", "B = [[1.0], [1.0], [2.0]]")))
+    assert res.returncode == 2
+    assert "expected a 2 x c matrix" in res.stderr and "shape (3, 1)" in res.stderr
+
+
+def test_theorem1_violation_refused_then_diverges_with_force(tmp_path):
+    path = _variant(tmp_path, "K = [[-2.2, -1.1]]", "K = [[2.2, 1.1]]")
+    chk = etcnet("check", str(path))
+    assert chk.returncode == 2 and "NOT Hurwitz" in chk.stdout
+    refused = etcnet("simulate", str(path))
+    assert refused.returncode == 2 and "theorem1" in refused.stderr
+    forced = etcnet("simulate", str(path), "--force", "--json", "--rule", "zero-input")
+    assert forced.returncode == 0, forced.stderr
+    out = json.loads(forced.stdout)
+    assert out["consensus_error_final"] > 1e3  # ||delta(0)|| is about 0.9
+
+
+def test_check_prints_every_closed_loop_eigenvalue():
+    res = etcnet("check", str(SCENARIOS / "paper.toml"))
+    assert res.returncode == 0
+    assert len(re.findall(r"lambda = .*\[ok\]", res.stdout)) == 5
+    assert "result: ok" in res.stdout
+
+
+def test_check_designs_gain_when_K_omitted():
+    res = etcnet("check", str(SCENARIOS / "ring10.toml"))
+    assert res.returncode == 0 and "designed, c =" in res.stdout
+
+
+def test_simulate_json_and_csv(tmp_path):
+    res = etcnet("simulate", str(SCENARIOS / "paper.toml"), "--json", "--out", str(tmp_path / "o"))
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    for key in ("events", "events_total", "min_inter_event", "consensus_error_final", "messages",
+                "handshake_messages"):
+        assert key in out
+    assert sum(out["events"]) == out["events_total"]
+    events = (tmp_path / "o" / "events.csv").read_text().strip().splitlines()
+    assert len(events) == 1 + out["events_total"]
+    traj = (tmp_path / "o" / "trajectories.csv").read_text().splitlines()
+    assert len(traj) == 1 + 2001

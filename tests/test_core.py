@@ -1,0 +1,167 @@
+"""The agent core and the reference: handshake, late records, consensus, the rules."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from protocol.core import AgentCore, Record
+from protocol.handshake import upstream_distances
+from protocol.matrices import block_of
+from protocol.model import Model
+from protocol.reference import consensus_error, run_handshake, simulate
+from protocol.scenario import load
+from tests.conftest import SCENARIOS, random_graph
+
+
+def _with_graph(sc, adj, x0):
+    import dataclasses
+
+    from protocol.scenario import GraphSpec
+
+    return dataclasses.replace(sc, graph=GraphSpec(adj), x0=x0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_relay_handshake_exact_for_every_upstream_agent(paper, seed):
+    rng = np.random.default_rng(seed)
+    N = 9
+    adj = random_graph(N, rng, p=0.12)
+    x0 = rng.standard_normal((N, 2))
+    model = Model(_with_graph(paper, adj, x0))
+    thetas, msgs = run_handshake(model)
+    assert msgs > 0
+    for i in range(N):
+        up = upstream_distances(adj, i)
+        for p in range(N):
+            if p == i:
+                continue
+            block = thetas[i][block_of(i, p) * 2:block_of(i, p) * 2 + 2]
+            if p in up:
+                np.testing.assert_allclose(block, x0[i] - x0[p], atol=1e-12)
+            else:
+                assert np.all(block == 0)
+
+
+def test_neighbors_init_fills_only_in_neighbour_blocks(paper):
+    model = Model(paper.replace(init="neighbors"))
+    thetas, msgs = run_handshake(model)
+    assert msgs == paper.N
+    # agent 2 receives only from agent 1
+    assert np.allclose(thetas[1][0:2], paper.x0[1] - paper.x0[0])
+    assert np.all(thetas[1][2:] == 0)
+
+
+def _receiver(paper, agent_id=1):
+    model = Model(paper)
+    thetas, _ = run_handshake(model)
+    cores = [AgentCore(model, i + 1) for i in range(model.N)]
+    recs = [c.initial_record(t) for c, t in zip(cores, thetas)]
+    me = cores[agent_id - 1]
+    for r in recs:
+        me.receive_initial(r)
+    me.begin()
+    return me
+
+
+def _fake(agent, seq, step, rng, theta_size):
+    return Record(agent, seq, step, rng.standard_normal(2), rng.standard_normal(theta_size))
+
+
+def _run(cores, steps):
+    for _ in range(steps):
+        for c in cores:
+            c.advance()
+            c.control()
+
+
+@pytest.mark.parametrize("k", [1, 3, 17])
+def test_late_record_leaves_predictor_where_on_time_one_would(paper, k):
+    rng = np.random.default_rng(k)
+    on_time = _receiver(paper)
+    late = copy.deepcopy(on_time)
+    tau = 40
+    rec = _fake(5, 1, tau, rng, on_time.model.theta_size)
+    _run([on_time, late], tau)
+    on_time.receive(rec)             # used at tau + 1 (delay 1)
+    _run([on_time, late], k)
+    late.receive(rec)                # used at tau + 1 + k
+    _run([on_time, late], 1)
+    assert late.counters.late == 1 and on_time.counters.late == 0
+    np.testing.assert_allclose(late.theta, on_time.theta, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(late.recv[4], on_time.recv[4], rtol=1e-12, atol=1e-14)
+
+
+def test_records_out_of_order_replay_in_stamp_order(paper):
+    rng = np.random.default_rng(7)
+    me = _receiver(paper)
+    size, n, tau = me.model.theta_size, 2, 30
+    _run([me], tau - 1)
+    before = me.theta.copy()             # thetahat(tau - 1), before any record
+    _run([me], 1)
+    rec_a = _fake(5, 1, tau, rng, size)  # older stamp, arrives last
+    rec_b = _fake(4, 1, tau + 3, rng, size)
+    _run([me], 3)
+    me.receive(rec_b)
+    _run([me], 6)
+    me.receive(rec_a)
+    _run([me], 1)
+    phi = np.linalg.matrix_power
+    step = me.model.theta_step(0)
+    expected = step @ before
+    expected[block_of(0, 4) * n:][:n] = me.hist_x[tau] - rec_a.x
+    expected = phi(step, 3) @ expected
+    expected[block_of(0, 3) * n:][:n] = me.hist_x[tau + 3] - rec_b.x
+    expected = phi(step, me.s - tau - 3) @ expected
+    np.testing.assert_allclose(me.theta, expected, rtol=1e-10, atol=1e-12)
+
+
+def test_reference_with_late_bus_still_reaches_consensus(paper):
+    summary, _ = simulate(paper, latency=3)
+    assert sum(summary["late_records"]) > 0
+    assert summary["consensus_error_final"] < 1e-2
+
+
+def test_consensus_and_no_zeno_on_paper_example(paper):
+    summary, trace = simulate(paper)
+    err = consensus_error(trace.x)
+    assert err[-1] < 1e-3 * err[0]
+    assert summary["events_total"] > 0
+    for m in summary["min_inter_event"]:
+        assert m is None or m >= paper.run.h - 1e-12
+    # the trigger really is the rule: e never exceeds the threshold after the check resets it
+    for i, steps in enumerate(trace.event_steps):
+        quiet = np.setdiff1d(np.arange(1, len(trace.t)), steps)
+        assert np.all(trace.error_norm[quiet, i] < trace.threshold[quiet])
+        assert np.all(trace.error_norm[steps, i] >= trace.threshold[steps])
+
+
+def test_disturbance_is_seeded_per_agent():
+    sc = load(SCENARIOS / "disturbed.toml")
+    a, _ = simulate(sc)
+    b, _ = simulate(sc)
+    c, _ = simulate(sc.replace(run={"seed": sc.run.seed + 1}))
+    assert a == b
+    assert a["consensus_error_final"] != c["consensus_error_final"]
+
+
+@pytest.mark.parametrize("name", ["paper", "ring10", "unstable"])
+def test_predictor_zoh_needs_no_event_and_equals_periodic_delay0(name):
+    sc = load(SCENARIOS / f"{name}.toml")
+    zoh, tz = simulate(sc.with_rule("predictor-zoh"))
+    per, tp = simulate(sc.with_rule("periodic").replace(run={"delay": 0}))
+    assert zoh["events_total"] == 0
+    assert per["events_total"] == sc.N * sc.run.steps
+    np.testing.assert_allclose(tz.x, tp.x, atol=1e-9, rtol=0)
+
+
+def test_periodic_sends_every_step(paper):
+    summary, _ = simulate(paper.with_rule("periodic"))
+    assert summary["events"] == [paper.run.steps] * paper.N
+    assert summary["messages"] == paper.N * (paper.run.steps + 1)
+
+
+def test_zero_input_needs_no_handshake(paper):
+    summary, _ = simulate(paper.with_rule("zero-input"))
+    assert summary["handshake_messages"] == 0
+    assert summary["consensus_error_final"] < 1e-2

@@ -1,0 +1,111 @@
+"""The maths itself: Lemma 3, Pi, (8), the closed form of M_i, the gain design."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm, solve_continuous_are
+
+from protocol.design import design_gain, stabilizable, spanning_tree_roots
+from protocol.matrices import (closed_loop_eigs, m_matrix, nonzero_laplacian_eigs, omega, others,
+                               pi_matrix, selector, zoh)
+from tests.conftest import random_graph
+
+
+def _same_spectrum(a: np.ndarray, b: np.ndarray, tol: float = 1e-7) -> None:
+    a, b = np.sort_complex(np.round(a, 9)), np.sort_complex(np.round(b, 9))
+    assert a.shape == b.shape
+    # match greedily: defective eigenvalues are only accurate to sqrt(eps)
+    left = list(b)
+    for z in a:
+        k = int(np.argmin([abs(z - w) for w in left]))
+        assert abs(z - left[k]) < tol * max(1.0, abs(z)), (z, left[k])
+        left.pop(k)
+
+
+def _system(rng):
+    A = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    B = np.array([[1.0], [1.0]])
+    adj = random_graph(7, rng)
+    K, _ = design_gain(A, B, adj)
+    return A, B @ K, adj
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lemma3_omega_eigs_are_closed_loop_eigs(seed):
+    A, BK, adj = _system(np.random.default_rng(seed))
+    expected = np.concatenate(closed_loop_eigs(A, BK, nonzero_laplacian_eigs(adj)))
+    for i in range(adj.shape[0]):
+        _same_spectrum(np.linalg.eigvals(omega(A, BK, adj, i)), expected)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pi_eigs_are_closed_loop_eigs(seed):
+    A, BK, adj = _system(np.random.default_rng(seed))
+    expected = np.concatenate(closed_loop_eigs(A, BK, nonzero_laplacian_eigs(adj)))
+    _same_spectrum(np.linalg.eigvals(pi_matrix(A, BK, adj)), expected)
+
+
+def test_theta_dynamics_under_protocol_2():
+    rng = np.random.default_rng(5)
+    A, BK, adj = _system(rng)
+    N, n = adj.shape[0], 2
+    lap = np.diag(adj.sum(1)) - adj
+    F = np.kron(np.eye(N), A) + np.kron(lap, BK)  # x' = F x under (2)
+    for i in range(N):
+        D = np.zeros(((N - 1) * n, N * n))  # theta_i = D x
+        for b, p in enumerate(others(N, i)):
+            D[b * n:(b + 1) * n, i * n:(i + 1) * n] = np.eye(n)
+            D[b * n:(b + 1) * n, p * n:(p + 1) * n] = -np.eye(n)
+        x = rng.standard_normal(N * n)
+        np.testing.assert_allclose(D @ F @ x, omega(A, BK, adj, i) @ D @ x, atol=1e-12)
+
+
+def test_m_closed_form_equals_integration_of_3_10_11():
+    rng = np.random.default_rng(9)
+    A, BK, adj = _system(rng)
+    N, n = adj.shape[0], 2
+    j = 3
+    om = omega(A, BK, adj, j)
+    sel = selector(adj, j, n)
+
+    def rhs(_t, z):
+        xhat, th = z[:n], z[n:]
+        return np.concatenate([A @ xhat + BK @ sel @ th, om @ th])  # (3) with (11), then (9)
+
+    zeta = rng.standard_normal(N * n)
+    sol = solve_ivp(rhs, (0, 2.5), zeta, rtol=1e-12, atol=1e-12, method="DOP853")
+    np.testing.assert_allclose(expm(m_matrix(A, BK, adj, j) * 2.5) @ zeta, sol.y[:, -1],
+                               rtol=1e-8, atol=1e-9)
+
+
+def test_zoh_pair_is_exact_for_constant_input():
+    A = np.array([[0.0, 1.0], [2.0, -1.0]])
+    B = np.array([[0.0], [1.0]])
+    Ad, Bd = zoh(A, B, 0.1)
+    sol = solve_ivp(lambda t, x: A @ x + B[:, 0] * 0.7, (0, 0.1), [0.3, -0.2], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Ad @ [0.3, -0.2] + Bd[:, 0] * 0.7, sol.y[:, -1], atol=1e-10)
+
+
+def test_gain_design_satisfies_theorem1_and_riccati():
+    rng = np.random.default_rng(11)
+    A = np.array([[0.0, 1.0], [2.0, -1.0]])
+    B = np.array([[0.0], [1.0]])
+    adj = random_graph(6, rng)
+    K, c = design_gain(A, B, adj)
+    assert c > 1 / np.min(nonzero_laplacian_eigs(adj).real)
+    for ev in closed_loop_eigs(A, B @ K, nonzero_laplacian_eigs(adj)):
+        assert np.max(ev.real) < 0
+    P = solve_continuous_are(A, B, np.eye(2), np.eye(1))
+    np.testing.assert_allclose(K, -c * B.T @ P)
+    residual = A.T @ P + P @ A - P @ B @ B.T @ P + np.eye(2)
+    assert np.abs(residual).max() < 1e-9
+
+
+def test_stabilizable_and_spanning_tree_detect_failures():
+    A = np.array([[1.0, 0.0], [0.0, -1.0]])
+    assert not stabilizable(A, np.array([[0.0], [1.0]]))
+    assert stabilizable(A, np.array([[1.0], [0.0]]))
+    two_islands = np.array([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 0]], float)
+    assert spanning_tree_roots(two_islands) == []
+    chain = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    assert spanning_tree_roots(chain) == [0]
