@@ -10,31 +10,9 @@ from pathlib import Path
 from typing import Sequence
 
 from protocol.design import check, format_report
+from supervisor.scenarios import PAPER, scenario_from_args
 from protocol.errors import EtcnetError, TheoryError
-from protocol.scenario import INITS, RULES, Scenario, load
-
-REPO = Path(__file__).resolve().parents[1]
-PAPER = REPO / "scenarios" / "paper.toml"
-
-
-def scenario_from_args(path: str | None, rule: str | None = None, init: str | None = None,
-                       force: bool = False, overrides: dict | None = None) -> Scenario:
-    """Load, override and check a scenario; refuse a Theorem 1 violation unless forced."""
-    sc = load(path or PAPER)
-    if rule:
-        sc = sc.with_rule(rule)
-    if init:
-        sc = sc.replace(init=init)
-    if overrides:
-        sc = sc.replace(**overrides)
-    rep = check(sc)
-    if rep.failures and not force:
-        raise rep.failures[0]
-    if rep.failures:
-        for f in rep.failures:
-            print(f"etcnet: warning: running anyway (--force): {f}", file=sys.stderr)
-    return sc
-
+from protocol.scenario import INITS, RULES, load
 
 def cmd_check(args: argparse.Namespace) -> int:
     sc = load(args.scenario)

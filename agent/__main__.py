@@ -1,0 +1,59 @@
+"""``python -m agent SCENARIO --id I --run RUN [-m MODE] [-e EP] [-l EP] [-c FILE] [--cfg K:V]``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import zenoh
+
+from agent.node import AgentNode, AgentOptions
+from agent.session import make_config
+from protocol.errors import EtcnetError
+from protocol.scenario import INITS, RULES, Scenario, load
+
+
+def main(conf: zenoh.Config, scenario: Scenario, opts: AgentOptions) -> int:
+    """Open the session, run the agent, close everything whatever happens."""
+    zenoh.init_log_from_env_or("error")
+    with zenoh.open(conf) as session:
+        node = AgentNode(session, scenario, opts)
+        try:
+            return node.main()
+        finally:
+            node.close()
+
+
+def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
+    p = argparse.ArgumentParser(prog="etcnet agent", description=__doc__)
+    p.add_argument("scenario")
+    p.add_argument("--id", type=int, required=True, help="1-based agent id")
+    p.add_argument("--run", required=True, help="run id given by the supervisor")
+    p.add_argument("--rule", choices=RULES)
+    p.add_argument("--init", choices=INITS)
+    p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
+    p.add_argument("--clock-offset", type=float, default=0.0, metavar="SECONDS",
+                   help="pretend this host's clock is off by SECONDS (tests)")
+    p.add_argument("--stop-grace", type=float, default=10.0, metavar="SECONDS")
+    p.add_argument("-m", "--mode", choices=["peer", "client", "router"])
+    p.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT")
+    p.add_argument("-c", "--config", metavar="FILE")
+    p.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE")
+    a = p.parse_args(argv)
+    sc = load(a.scenario)
+    sc = sc.with_rule(a.rule) if a.rule else sc
+    sc = sc.replace(init=a.init) if a.init else sc
+    if not 1 <= a.id <= sc.N:
+        p.error(f"--id: expected 1..{sc.N}, found {a.id}")
+    opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace)
+    return make_config(a.mode, a.connect, a.listen, a.config, a.cfg), sc, opts
+
+
+if __name__ == "__main__":
+    try:
+        conf, sc, opts = parse(sys.argv[1:])
+    except (EtcnetError, ValueError) as exc:
+        print(f"etcnet agent: error: {exc}", file=sys.stderr)
+        raise SystemExit(2)
+    raise SystemExit(main(conf, sc, opts))

@@ -1,0 +1,43 @@
+"""The real-time clock: ``t_sim = (wall - t0) * scale``; overruns counted, never absorbed."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+
+@dataclass
+class RealTimeClock:
+    """Deadlines ``t0 + s h / scale`` on the wall clock (plus an injected offset for tests).
+
+    A boundary handled more than one step after its deadline is an overrun.
+    """
+
+    t0: float
+    h: float
+    scale: float
+    offset: float = 0.0
+    overruns: int = 0
+    max_lag: float = 0.0
+    lags: list[float] = field(default_factory=list)
+
+    @property
+    def step_wall(self) -> float:
+        return self.h / self.scale
+
+    def now(self) -> float:
+        return time.time() + self.offset
+
+    def deadline(self, step: int) -> float:
+        return self.t0 + step * self.step_wall
+
+    def wait(self, step: int) -> float:
+        """Sleep until the deadline of ``step``; return how late we woke (seconds)."""
+        ahead = self.deadline(step) - self.now()
+        if ahead > 0:
+            time.sleep(ahead)
+        lag = self.now() - self.deadline(step)
+        if lag > self.step_wall:
+            self.overruns += 1
+        self.max_lag = max(self.max_lag, lag)
+        return lag

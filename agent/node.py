@@ -1,0 +1,238 @@
+"""One agent process: the agent core behind a Zenoh session and a real-time clock."""
+
+from __future__ import annotations
+
+import signal
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from agent.clock import RealTimeClock
+from protocol import keys
+from protocol.core import AgentCore
+from protocol.handshake import Handshake, handshake_rounds
+from protocol.messages import Control, Event, Expect, Inbox, Relay, Status, encode
+from protocol.model import Model
+from protocol.scenario import Scenario
+
+POLL_S = 0.0005
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    """What one agent process is told on its command line."""
+
+    agent_id: int
+    run: str
+    telemetry_every: int = 5
+    clock_offset: float = 0.0
+    stop_grace: float = 10.0
+
+
+class Stopped(Exception):
+    """Stop requested (control message, SIGTERM or SIGINT)."""
+
+
+class AgentNode:
+    """Declarations, phases and the real-time loop of one agent.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+        An open session; the caller closes it.
+    scenario : Scenario
+        The scenario with the rule and init the supervisor asked for.
+    opts : AgentOptions
+        Id, run id, telemetry rate, clock offset.
+    """
+
+    def __init__(self, session: zenoh.Session, scenario: Scenario, opts: AgentOptions) -> None:
+        self.s, self.sc, self.opts = session, scenario, opts
+        self.id, self.run = opts.agent_id, opts.run
+        self.model = Model(scenario)
+        self.core = AgentCore(self.model, self.id)
+        self.inbox = Inbox(Expect(self.run, None, self.model.n, self.model.theta_size, self.model.N))
+        self.stopping = False
+        self.sent = {"events": 0, "event_bytes": 0, "handshake": 0, "handshake_bytes": 0}
+        self.latest: bytes | None = None
+        self.clock: RealTimeClock | None = None
+        self.x_log = [self.core.x.copy()]
+        self.e_log = [0.0]
+        self._declare()
+
+    def _declare(self) -> None:
+        s, run = self.s, self.run
+        block = dict(congestion_control=zenoh.CongestionControl.BLOCK,
+                     reliability=zenoh.Reliability.RELIABLE)
+        self.pub_event = s.declare_publisher(keys.agent_key(run, self.id, "event"), **block)
+        self.pub_relay = s.declare_publisher(keys.agent_key(run, self.id, "handshake"), **block)
+        self.pub_status = s.declare_publisher(keys.agent_key(run, self.id, "status"), **block)
+        nbrs = [j + 1 for j in self.core.in_nb]
+        self.sub_event = {j: s.declare_subscriber(keys.agent_key(run, j, "event")) for j in nbrs}
+        self.sub_relay = {j: s.declare_subscriber(keys.agent_key(run, j, "handshake")) for j in nbrs}
+        self.sub_control = s.declare_subscriber(keys.control_key(run))
+        self.queryable = s.declare_queryable(keys.agent_key(run, self.id, "latest"))
+        # the token comes last: when the supervisor sees it, every subscriber above exists
+        self.token = s.liveliness().declare_token(keys.agent_key(run, self.id, "alive"))
+
+    # ---- phases ------------------------------------------------------------------
+    def main(self) -> int:
+        """Run every phase; always end with a summary to the supervisor."""
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._on_signal)
+        try:
+            self._wait_control("handshake")
+            self._handshake()
+            self._initial_records()
+            self._status("ready", {"clock": time.time() + self.opts.clock_offset})
+            start = self._wait_control("start")
+            self._realtime(float(start.data["t0"]), float(start.data["scale"]))
+        except Stopped:
+            pass
+        self._status("summary", self.summary())
+        if not self.stopping:
+            try:
+                self._wait_control("stop", timeout=self.opts.stop_grace)
+            except Stopped:
+                pass
+        return 0
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        self.stopping = True
+
+    def _wait_control(self, kind: str, timeout: float | None = None) -> Control:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            msg = self._poll_control()
+            if msg is not None and msg.kind == kind:
+                return msg
+            self._answer_queries()
+            if deadline is not None and time.monotonic() > deadline:
+                raise Stopped()
+            time.sleep(POLL_S)
+
+    def _poll_control(self) -> Control | None:
+        if self.stopping:
+            raise Stopped()
+        while (sample := self.sub_control.try_recv()) is not None:
+            msg = self.inbox.other(None, sample.payload.to_bytes(), Control)
+            if msg is None:
+                continue
+            if msg.kind == "stop":
+                self.stopping = True
+                raise Stopped()
+            if msg.kind == "ping":
+                self._status("ready", {"pong": msg.data, "clock": time.time() + self.opts.clock_offset})
+                continue
+            return msg
+        return None
+
+    def _handshake(self) -> None:
+        rounds = handshake_rounds(self.model.adj, self.sc.init, self.model.has_theta)
+        self.hs = Handshake(self.model.adj, self.id, self.core.x, rounds)
+        if not self.hs.done:
+            self._publish_relay()
+        while not self.hs.done:
+            for j, sub in self.sub_relay.items():
+                while (sample := sub.try_recv()) is not None:
+                    msg = self.inbox.other(j, sample.payload.to_bytes(), Relay)
+                    if msg is not None:
+                        self.hs.receive(msg.message())
+            if self.hs.ready():
+                self.hs.advance()
+                if not self.hs.done:
+                    self._publish_relay()
+                continue
+            self._poll_control()
+            time.sleep(POLL_S)
+
+    def _publish_relay(self) -> None:
+        payload = encode(Relay.of(self.run, self.hs.message()))
+        self.pub_relay.put(payload)
+        self.sent["handshake"] += 1
+        self.sent["handshake_bytes"] += len(payload)
+
+    def _initial_records(self) -> None:
+        theta0 = self.hs.theta if self.model.has_theta else None
+        self._publish(self.core.initial_record(theta0))
+        missing = set(self.sub_event)
+        while missing:
+            for j in list(missing):
+                while (sample := self.sub_event[j].try_recv()) is not None:
+                    ev = self.inbox.event(j, sample.payload.to_bytes())
+                    if ev is not None and ev.step == 0:
+                        self.core.receive_initial(ev.record())
+                        missing.discard(j)
+            self._poll_control()
+            self._answer_queries()
+            time.sleep(POLL_S)
+        self.core.begin()
+
+    def _realtime(self, t0: float, scale: float) -> None:
+        core, S = self.core, self.sc.run.steps
+        self.clock = clock = RealTimeClock(t0, self.sc.run.h, scale, self.opts.clock_offset)
+        every = self.opts.telemetry_every
+        while core.s < S:
+            clock.wait(core.s + 1)
+            self._poll_control()
+            self._drain_events()
+            self._answer_queries()
+            rec = core.advance()
+            if rec is not None:
+                self._publish(rec)
+            core.control()
+            self.x_log.append(core.x.copy())
+            self.e_log.append(core.error_norm)
+            if core.s % every == 0:
+                self._status("telemetry", self._telemetry())
+
+    # ---- helpers ---------------------------------------------------------------------
+    def _drain_events(self) -> None:
+        for j, sub in self.sub_event.items():
+            while (sample := sub.try_recv()) is not None:
+                ev = self.inbox.event(j, sample.payload.to_bytes())
+                if ev is not None:
+                    self.core.receive(ev.record())
+
+    def _answer_queries(self) -> None:
+        while (query := self.queryable.try_recv()) is not None:
+            if self.latest is not None:
+                query.reply(keys.agent_key(self.run, self.id, "latest"), self.latest)
+            query.drop()
+
+    def _publish(self, rec) -> None:
+        payload = encode(Event.of(self.run, rec))
+        self.pub_event.put(payload)
+        self.latest = payload
+        self.sent["events"] += 1
+        self.sent["event_bytes"] += len(payload)
+
+    def _status(self, kind: str, data: dict) -> None:
+        self.pub_status.put(encode(Status(self.run, self.id, kind, data)))
+
+    def _counters(self) -> dict:
+        c, clock = self.core.counters, self.clock
+        return {"step": self.core.s, "events": c.events, "late": c.late, "stale": c.stale,
+                "superseded": c.superseded, "overruns": clock.overruns if clock else 0,
+                "rejected": dict(self.inbox.rejected)}
+
+    def _telemetry(self) -> dict:
+        return {**self._counters(), "x": self.core.x.tolist(), "e": self.core.error_norm,
+                "threshold": self.core.threshold}
+
+    def summary(self) -> dict:
+        """Everything the report needs from this agent, full precision."""
+        clock = self.clock
+        return {**self._counters(), "event_steps": list(self.core.counters.event_steps),
+                "x": np.asarray(self.x_log).ravel().tolist(), "e": list(self.e_log),
+                "sent": dict(self.sent), "max_lag": clock.max_lag if clock else 0.0,
+                "scale": clock.scale if clock else None}
+
+    def close(self) -> None:
+        """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""
+        for obj in [self.token, self.queryable, self.sub_control, *self.sub_event.values(),
+                    *self.sub_relay.values(), self.pub_event, self.pub_relay, self.pub_status]:
+            obj.undeclare()

@@ -1,0 +1,33 @@
+"""Key expressions, defined once: ``etcnet/<run>/...``; agent ids are 1-based."""
+
+from __future__ import annotations
+
+import re
+
+PREFIX = "etcnet"
+_AGENT_KEY = re.compile(rf"^{PREFIX}/([^/]+)/agent/(\d+)/([a-z]+)$")
+
+
+def agent_key(run: str, agent: int, topic: str) -> str:
+    """``etcnet/<run>/agent/<i>/<topic>``; topics: event, handshake, status, alive, latest."""
+    return f"{PREFIX}/{run}/agent/{agent}/{topic}"
+
+
+def all_agents(run: str, topic: str) -> str:
+    """Wildcard over every agent of a run."""
+    return f"{PREFIX}/{run}/agent/*/{topic}"
+
+
+def control_key(run: str) -> str:
+    """Supervisor to agents: handshake, start, stop."""
+    return f"{PREFIX}/{run}/control"
+
+
+def supervisor_alive(run: str) -> str:
+    return f"{PREFIX}/{run}/supervisor/alive"
+
+
+def parse_agent_key(key: str) -> tuple[str, int, str] | None:
+    """``(run, agent, topic)`` of an agent key, or None if it is not one."""
+    m = _AGENT_KEY.match(str(key))
+    return (m.group(1), int(m.group(2)), m.group(3)) if m else None

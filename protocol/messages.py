@@ -1,0 +1,228 @@
+"""Wire messages: msgpack maps, one encode, one strict decode, a version on each.
+
+Grouped by direction:
+
+- agent -> agent: :class:`Event` (a record), :class:`Relay` (handshake round);
+- agent -> supervisor: :class:`Status` (kind ready, telemetry or summary);
+- supervisor -> agents: :class:`Control` (kind handshake, start, stop, ping).
+
+:func:`decode` rejects with a :class:`~protocol.errors.RejectError` whose
+``reason`` is a short counter key; nothing it rejects reaches the core.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar
+
+import msgpack
+import numpy as np
+
+from protocol.core import Record
+from protocol.errors import RejectError
+from protocol.handshake import HandshakeMsg
+
+VERSION = 1
+REASONS = ("undecodable", "trailing", "version", "type", "fields", "run", "agent_mismatch",
+           "shape", "non_finite", "seq_old")
+
+
+@dataclass(frozen=True)
+class Event:
+    """A record of ``agent`` (agent -> agent)."""
+
+    TYPE: ClassVar[str] = "event"
+    run: str
+    agent: int
+    seq: int
+    step: int
+    x: list[float]
+    theta: list[float]
+
+    def record(self) -> Record:
+        return Record(self.agent, self.seq, self.step, np.array(self.x), np.array(self.theta))
+
+    @classmethod
+    def of(cls, run: str, rec: Record) -> "Event":
+        return cls(run, rec.agent, rec.seq, rec.step, rec.x.tolist(), rec.theta.tolist())
+
+
+@dataclass(frozen=True)
+class Relay:
+    """One handshake round of ``agent`` (agent -> agent)."""
+
+    TYPE: ClassVar[str] = "relay"
+    run: str
+    agent: int
+    round: int
+    x0: list[float]
+    theta: list[float]
+    known: list[bool]
+
+    def message(self) -> HandshakeMsg:
+        return HandshakeMsg(self.agent, self.round, np.array(self.x0), np.array(self.theta),
+                            tuple(self.known))
+
+    @classmethod
+    def of(cls, run: str, msg: HandshakeMsg) -> "Relay":
+        return cls(run, msg.agent, msg.round, msg.x0.tolist(), msg.theta.tolist(), list(msg.known))
+
+
+@dataclass(frozen=True)
+class Status:
+    """Agent -> supervisor: ``kind`` is ready, telemetry or summary; ``data`` by kind."""
+
+    TYPE: ClassVar[str] = "status"
+    run: str
+    agent: int
+    kind: str
+    data: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Control:
+    """Supervisor -> agents: ``kind`` is handshake, start, stop or ping; ``data`` by kind."""
+
+    TYPE: ClassVar[str] = "control"
+    run: str
+    kind: str
+    data: dict = field(default_factory=dict)
+
+
+MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control)}
+STATUS_KINDS = ("ready", "telemetry", "summary")
+CONTROL_KINDS = ("handshake", "start", "stop", "ping")
+
+
+def encode(msg: Event | Relay | Status | Control) -> bytes:
+    """The one encoding: a msgpack map with ``v`` and ``type`` first."""
+    body = {"v": VERSION, "type": msg.TYPE}
+    body.update({f.name: getattr(msg, f.name) for f in fields(msg)})
+    return msgpack.packb(body, use_bin_type=True)
+
+
+@dataclass(frozen=True)
+class Expect:
+    """What decode checks beyond the format: the run, the key's agent, the shapes."""
+
+    run: str
+    key_agent: int | None = None
+    n: int | None = None
+    theta_size: int | None = None
+    N: int | None = None
+
+
+def decode(payload: bytes, expect: Expect, want: type | None = None) -> Any:
+    """Strictly decode ``payload``; raise :class:`RejectError` with a reason."""
+    body = _unpack(payload)
+    if body.get("v") != VERSION:
+        raise RejectError("version", f"expected {VERSION}, found {body.get('v')!r}")
+    cls = MESSAGES.get(body.get("type"))
+    if cls is None or (want is not None and cls is not want):
+        raise RejectError("type", f"found {body.get('type')!r}")
+    names = {f.name for f in fields(cls)}
+    if set(body) - {"v", "type"} != names:
+        raise RejectError("fields", f"expected {sorted(names)}, found {sorted(set(body) - {'v', 'type'})}")
+    args = {k: body[k] for k in names}
+    if args["run"] != expect.run:
+        raise RejectError("run", f"expected {expect.run!r}, found {args['run']!r}")
+    msg = cls(**args)
+    _check(msg, expect)
+    return msg
+
+
+def _unpack(payload: bytes) -> dict:
+    try:
+        body = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except msgpack.ExtraData:
+        raise RejectError("trailing", "bytes after the message") from None
+    except Exception as exc:  # msgpack raises several unrelated types on garbage
+        raise RejectError("undecodable", type(exc).__name__) from None
+    if not isinstance(body, dict):
+        raise RejectError("undecodable", f"expected a map, found {type(body).__name__}")
+    return body
+
+
+def _int(value: Any, name: str, minimum: int = 0) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise RejectError("fields", f"{name}: expected an integer >= {minimum}, found {value!r}")
+
+
+def _vector(value: Any, name: str, size: int | None) -> None:
+    if not isinstance(value, list) or any(isinstance(v, bool) or not isinstance(v, (int, float))
+                                          for v in value):
+        raise RejectError("fields", f"{name}: expected a list of numbers")
+    if size is not None and len(value) != size:
+        raise RejectError("shape", f"{name}: expected length {size}, found {len(value)}")
+    if not all(math.isfinite(v) for v in value):
+        raise RejectError("non_finite", f"{name} has nan or inf")
+
+
+def _check(msg: Any, ex: Expect) -> None:
+    if isinstance(msg, Control):
+        if msg.kind not in CONTROL_KINDS or not isinstance(msg.data, dict):
+            raise RejectError("fields", f"control kind {msg.kind!r}")
+        return
+    _int(msg.agent, "agent", 1)
+    if ex.N is not None and msg.agent > ex.N:
+        raise RejectError("fields", f"agent: expected 1..{ex.N}, found {msg.agent}")
+    if ex.key_agent is not None and msg.agent != ex.key_agent:
+        raise RejectError("agent_mismatch", f"key says agent {ex.key_agent}, message {msg.agent}")
+    if isinstance(msg, Status):
+        if msg.kind not in STATUS_KINDS or not isinstance(msg.data, dict):
+            raise RejectError("fields", f"status kind {msg.kind!r}")
+    elif isinstance(msg, Event):
+        _int(msg.seq, "seq")
+        _int(msg.step, "step")
+        _vector(msg.x, "x", ex.n)
+        _vector(msg.theta, "theta", ex.theta_size)
+    elif isinstance(msg, Relay):
+        _int(msg.round, "round")
+        _vector(msg.x0, "x0", ex.n)
+        _vector(msg.theta, "theta", ex.theta_size)
+        if not isinstance(msg.known, list) or not all(isinstance(k, bool) for k in msg.known) or (
+                ex.N is not None and len(msg.known) != ex.N - 1):
+            raise RejectError("shape", "known: expected N - 1 booleans")
+
+
+class Inbox:
+    """Per-sender decoding for one receiver: strict decode, sequence check, counters.
+
+    Parameters
+    ----------
+    expect : Expect
+        The run and shapes; ``key_agent`` is filled per message from its key.
+    """
+
+    def __init__(self, expect: Expect) -> None:
+        self.expect = expect
+        self.last_seq: dict[int, int] = {}
+        self.rejected: dict[str, int] = {}
+
+    def event(self, key_agent: int, payload: bytes) -> Event | None:
+        """A new record from ``key_agent``, or None (rejected and counted)."""
+        try:
+            msg = decode(payload, _with_key(self.expect, key_agent), Event)
+            if msg.seq <= self.last_seq.get(msg.agent, -1):
+                raise RejectError("seq_old", f"seq {msg.seq} after {self.last_seq[msg.agent]}")
+        except RejectError as exc:
+            self.count(exc.reason)
+            return None
+        self.last_seq[msg.agent] = msg.seq
+        return msg
+
+    def other(self, key_agent: int | None, payload: bytes, want: type) -> Any:
+        """Any other message type, or None (rejected and counted)."""
+        try:
+            return decode(payload, _with_key(self.expect, key_agent), want)
+        except RejectError as exc:
+            self.count(exc.reason)
+            return None
+
+    def count(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+
+def _with_key(ex: Expect, key_agent: int | None) -> Expect:
+    return Expect(ex.run, key_agent, ex.n, ex.theta_size, ex.N)

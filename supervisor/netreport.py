@@ -1,0 +1,137 @@
+"""The run folder's ``summary.json``, ``report.md`` and figures, network beside reference."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from protocol.reference import consensus_error, simulate, summarize
+from protocol.scenario import Scenario
+from supervisor import figures
+from supervisor.outputs import write_json
+from supervisor.recorder import Recorder
+
+if TYPE_CHECKING:
+    from supervisor.run import Progress, RunOptions
+
+
+def _states(sc: Scenario, summaries: dict[int, dict]) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(steps+1, N, n) plant states and (steps+1, N) ``||e_i||`` up to the last common step."""
+    if len(summaries) < sc.N:
+        return None, None
+    last = min(s["step"] for s in summaries.values())
+    x = np.stack([np.asarray(summaries[i]["x"]).reshape(-1, sc.n)[:last + 1]
+                  for i in range(1, sc.N + 1)], axis=1)
+    e = np.stack([np.asarray(summaries[i]["e"])[:last + 1] for i in range(1, sc.N + 1)], axis=1)
+    return x, e
+
+
+def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[dict, np.ndarray | None,
+                                                                             np.ndarray | None, list]:
+    ids = range(1, sc.N + 1)
+    sm = p.summaries
+    steps = [sm[i]["event_steps"] if i in sm else sorted(p.events_seen.get(i, [])) for i in ids]
+    x, e = _states(sc, sm)
+    hs = sum(sm[i]["sent"]["handshake"] for i in sm)
+    out = summarize(steps, sc.run.h, x[-1] if x is not None else np.full((sc.N, sc.n), np.nan), hs)
+    if x is None:
+        out["consensus_error_final"] = None
+    rejected: dict[str, int] = {}
+    for s in sm.values():
+        for reason, count in s["rejected"].items():
+            rejected[reason] = rejected.get(reason, 0) + count
+
+    def per(key: str, default=None):
+        return [sm[i][key] if i in sm else default for i in ids]
+
+    out.update({
+        "messages": int(sum(sm[i]["sent"]["events"] for i in sm)),
+        "bytes": [sm[i]["sent"]["event_bytes"] if i in sm else None for i in ids],
+        "late_records": per("late"), "stale_records": per("stale"),
+        "rejected": rejected, "rejected_per_agent": per("rejected", {}),
+        "rejected_at_supervisor": dict(sup_rejected),
+        "overruns": per("overruns"), "max_lag_s": per("max_lag"),
+        "agents_lost": sorted(p.lost), "steps_done": per("step"),
+        "interrupted": p.interrupted, "final_step": int(x.shape[0] - 1) if x is not None else None,
+    })
+    return out, x, e, steps
+
+
+def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected: dict,
+                  rec: Recorder) -> dict:
+    """Write ``summary.json``, figures and ``report.md``; return the summary."""
+    net, x, e, steps = network_summary(sc, p, sup_rejected)
+    ref, trace = simulate(sc)
+    net["reference"] = ref
+    net["scale"] = opts.scale
+    net["run_id"] = opts.run_id
+    net["scenario"], net["rule"], net["init"] = sc.name, sc.trigger.rule, sc.init
+    complete = x is not None and net["final_step"] == sc.run.steps
+    if complete:
+        net["events_equal_reference"] = net["events"] == ref["events"]
+        net["consensus_error_diff"] = abs(net["consensus_error_final"] - ref["consensus_error_final"])
+        net["max_state_diff"] = float(np.abs(x - trace.x).max())
+    write_json(net, opts.out / "summary.json")
+    figs = _figures(sc, opts, x, e, steps, trace) if x is not None else {}
+    (opts.out / "report.md").write_text(_report(sc, net, figs))
+    rec.log(f"events {net['events']} (reference {ref['events']}); final consensus error "
+            f"{net['consensus_error_final']} (reference {ref['consensus_error_final']:.6e}); "
+            f"late {sum(v or 0 for v in net['late_records'])}, overruns "
+            f"{sum(v or 0 for v in net['overruns'])}, lost {net['agents_lost']}")
+    return net
+
+
+def _figures(sc, opts, x, e, event_steps, trace) -> dict:
+    h, out = sc.run.h, opts.out
+    t = np.arange(x.shape[0]) * h
+    tr = sc.trigger
+    thr = tr.c0 + tr.c1 * np.exp(-tr.alpha * t)
+    steps = [[s for s in st if s < x.shape[0]] for st in event_steps]
+    return {
+        "states": figures.states(t, x, out / "states.png", "State trajectories (network)"),
+        "errors": figures.errors(t, e, thr, steps, out / "errors.png",
+                                 r"$\|e_i\|$ and threshold (network)"),
+        "raster": figures.raster([[s * h for s in st] for st in steps], sc.run.T, out / "raster.png"),
+        "consensus": figures.consensus({"network": (t, consensus_error(x)),
+                                        "reference": (trace.t, consensus_error(trace.x))},
+                                       out / "consensus.png"),
+    }
+
+
+def _fmt(v, spec: str = "") -> str:
+    if v is None:
+        return "n/a"
+    return format(v, spec) if spec else str(v)
+
+
+def _report(sc: Scenario, net: dict, figs: dict) -> str:
+    ref = net["reference"]
+    lines = [f"# etcnet run {net['run_id']}: {sc.name}, rule {sc.trigger.rule}", "",
+             f"N = {sc.N} agent processes over Zenoh, h = {sc.run.h} s, T = {sc.run.T} s, "
+             f"delay = {sc.run.delay}, scale {net['scale']:g}, init {sc.init}."]
+    if net["interrupted"]:
+        lines += ["", "**Interrupted (SIGINT)**: partial run, up to step "
+                  f"{_fmt(net['final_step'])} of {sc.run.steps}."]
+    if net["agents_lost"]:
+        lines += ["", f"**Agents lost** (liveliness gone before their summary): {net['agents_lost']}."]
+    lines += ["", "| agent | events | reference | min inter-event (s) | bytes sent | late | overruns | "
+              "rejected | status |", "|---|---|---|---|---|---|---|---|---|"]
+    for i in range(sc.N):
+        status = "lost" if (i + 1) in net["agents_lost"] else "ok"
+        lines.append(f"| {i + 1} | {net['events'][i]} | {ref['events'][i]} | "
+                     f"{_fmt(net['min_inter_event'][i], '.2f')} | {_fmt(net['bytes'][i])} | "
+                     f"{_fmt(net['late_records'][i])} | {_fmt(net['overruns'][i])} | "
+                     f"{sum((net['rejected_per_agent'][i] or {}).values())} | {status} |")
+    lines += ["", f"- events after t = 0: network {net['events_total']}, reference {ref['events_total']}; "
+              f"messages {net['messages']} (t = 0 included), handshake {net['handshake_messages']}",
+              f"- final consensus error `||delta(T)||`: network "
+              f"{_fmt(net['consensus_error_final'], '.6e')}, reference {ref['consensus_error_final']:.6e}"
+              + (f" (difference {net['consensus_error_diff']:.1e})" if "consensus_error_diff" in net else ""),
+              f"- rejected messages by reason: {net['rejected'] or 'none'}",
+              f"- events equal to the reference: {net.get('events_equal_reference', 'n/a (incomplete run)')}",
+              ""]
+    names = {"states": "State trajectories", "errors": "Measurement error and threshold",
+             "raster": "Event raster", "consensus": "Consensus error, network and reference"}
+    lines += [f"![{names[k]}]({p.name})" for k, p in figs.items()]
+    return "\n".join(lines) + "\n"
