@@ -241,8 +241,9 @@ def main(args: argparse.Namespace) -> int:
     if args.connect:
         mode, endpoint, listen = args.mode or "client", args.connect[0], args.listen
     else:
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
-        mode, listen = args.mode or "router", args.listen or [endpoint]
+        listen = args.listen or [f"tcp/127.0.0.1:{free_port()}"]
+        endpoint = listen[0].replace("0.0.0.0", "127.0.0.1")
+        mode = args.mode or "router"
     conf = make_config(mode, args.connect, listen, args.config, args.cfg)
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
                       endpoint=endpoint, run_id=run_id)

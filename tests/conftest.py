@@ -30,3 +30,43 @@ def etcnet(*args: str, timeout: float = 120, **kw) -> subprocess.CompletedProces
     """Run the CLI as a user would, in a subprocess."""
     return subprocess.run([sys.executable, "-m", "supervisor", *args], capture_output=True, text=True,
                           timeout=timeout, cwd=REPO, env={**os.environ, "PYTHONUNBUFFERED": "1"}, **kw)
+
+
+def wait_for(predicate, timeout: float, what: str, poll: float = 0.01):
+    """Poll ``predicate`` (a file, a process) until it returns something truthy."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def lines(path: Path) -> list[str]:
+    return path.read_text().splitlines() if path.exists() else []
+
+
+def agent_pids(run_dir: Path) -> dict[int, int]:
+    """PIDs the supervisor logged for its agents."""
+    import re
+
+    pids = {}
+    for line in lines(run_dir / "log.txt"):
+        m = re.search(r"agent (\d+): pid (\d+)", line)
+        if m:
+            pids[int(m.group(1))] = int(m.group(2))
+    return pids
+
+
+def assert_gone(pids) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            continue
+        # a zombie is gone for good once reaped; anything else is an orphan
+        state = Path(f"/proc/{pid}/stat").read_text().split()[2] if Path(f"/proc/{pid}").exists() else "X"
+        assert state in ("Z", "X"), f"process {pid} is still running (state {state})"

@@ -1,0 +1,111 @@
+"""End-to-end runs with real agent processes over real Zenoh sessions."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from tests.conftest import REPO, SCENARIOS, agent_pids, assert_gone, etcnet, lines, wait_for
+
+pytestmark = pytest.mark.slow
+
+
+def _run(tmp_path, scenario="paper.toml", *extra, timeout=180):
+    out = tmp_path / "run"
+    res = etcnet("run", str(SCENARIOS / scenario), "--scale", "4", "--out", str(out), *extra,
+                 timeout=timeout)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def _equal_to_reference(s):
+    assert s["final_step"] == 2000
+    if sum(s["late_records"]) == 0:
+        assert s["events"] == s["reference"]["events"]
+        assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9
+    assert s["consensus_error_final"] < max(1e-2, 2 * s["reference"]["consensus_error_final"])
+
+
+@pytest.mark.parametrize("scenario", ["paper.toml", "disturbed.toml"])
+def test_network_run_equals_reference_and_leaves_no_process(tmp_path, scenario):
+    out, s = _run(tmp_path, scenario)
+    _equal_to_reference(s)
+    assert s["messages"] == s["events_total"] + 6
+    assert s["agents_lost"] == [] and s["rejected"] == {}
+    pids = agent_pids(out)
+    assert len(pids) == 6
+    assert_gone(pids.values())
+    events = lines(out / "events.jsonl")
+    assert len(events) == s["events_total"] + 6
+    for name in ("report.md", "states.png", "errors.png", "raster.png", "consensus.png",
+                 "telemetry.jsonl", "dashboard.log"):
+        assert (out / name).exists(), name
+
+
+def test_predictor_zoh_network_equals_reference(tmp_path):
+    out, s = _run(tmp_path, "paper.toml", "--rule", "predictor-zoh")
+    _equal_to_reference(s)
+    assert s["events_total"] == 0
+
+
+def _start(tmp_path, *extra):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
+                             "--scale", "4", "--out", str(out), *extra], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return out, proc
+
+
+def _telemetry_past(out, step):
+    def check():
+        for line in lines(out / "telemetry.jsonl")[-12:]:
+            if json.loads(line)["step"] >= step:
+                return True
+        return False
+    return check
+
+
+def test_sigint_stops_everyone_and_keeps_a_partial_report(tmp_path):
+    out, proc = _start(tmp_path)
+    try:
+        wait_for(_telemetry_past(out, 400), 60, "telemetry past step 400")
+        pids = agent_pids(out)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        proc.kill()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True
+    assert 400 <= s["final_step"] < 2000
+    assert "Interrupted" in (out / "report.md").read_text()
+    recorded = [json.loads(x) for x in lines(out / "events.jsonl")]
+    assert len(recorded) >= 6  # at least every t = 0 record
+    assert sum(1 for r in recorded if r["step"] > 0) == s["events_total"]
+    assert_gone(pids.values())
+
+
+def test_kill_9_of_one_agent_is_logged_within_a_second(tmp_path):
+    out, proc = _start(tmp_path)
+    try:
+        wait_for(_telemetry_past(out, 200), 60, "telemetry past step 200")
+        pids = agent_pids(out)
+        killed = time.monotonic()
+        import os
+        os.kill(pids[6], signal.SIGKILL)
+        wait_for(lambda: any("AGENT LOST: agent 6" in x for x in lines(out / "log.txt")), 5,
+                 "the supervisor's lost-agent line", poll=0.005)
+        noticed = time.monotonic() - killed
+        assert noticed < 1.0, noticed
+        proc.wait(timeout=90)
+        assert proc.returncode == 0
+    finally:
+        proc.kill()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["agents_lost"] == [6]
+    assert "lost" in (out / "report.md").read_text()
+    assert s["steps_done"][:5] == [2000] * 5
+    assert_gone(pids.values())
