@@ -19,7 +19,7 @@ class RealTimeClock:
     offset: float = 0.0
     overruns: int = 0
     max_lag: float = 0.0
-    lags: list[float] = field(default_factory=list)
+    overrun_steps: list[int] = field(default_factory=list)
 
     @property
     def step_wall(self) -> float:
@@ -39,5 +39,7 @@ class RealTimeClock:
         lag = self.now() - self.deadline(step)
         if lag > self.step_wall:
             self.overruns += 1
+            if len(self.overrun_steps) < 50:
+                self.overrun_steps.append(step)
         self.max_lag = max(self.max_lag, lag)
         return lag

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import signal
 import time
 from dataclasses import dataclass
@@ -18,7 +19,8 @@ from protocol.messages import Control, Event, Expect, Inbox, Relay, Status, enco
 from protocol.model import Model
 from protocol.scenario import Scenario
 
-POLL_S = 0.0005
+# waiting phases poll; many agents polling fast starve each other on two cores
+POLL_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,8 @@ class AgentNode:
         self.latest: bytes | None = None
         self.clock: RealTimeClock | None = None
         self.x_log = [self.core.x.copy()]
+        self.pub_wall: list[float] = []
+        self.recv_wall: list[tuple[int, int, float]] = []
         self.e_log = [0.0]
         self._declare()
 
@@ -175,6 +179,9 @@ class AgentNode:
         core, S = self.core, self.sc.run.steps
         self.clock = clock = RealTimeClock(t0, self.sc.run.h, scale, self.opts.clock_offset)
         every = self.opts.telemetry_every
+        # nothing in the loop makes reference cycles: a collector pause would only cost deadlines
+        gc.collect()
+        gc.disable()
         while core.s < S:
             clock.wait(core.s + 1)
             self._poll_control()
@@ -188,6 +195,7 @@ class AgentNode:
             self.e_log.append(core.error_norm)
             if core.s % every == 0:
                 self._status("telemetry", self._telemetry())
+        gc.enable()
 
     # ---- helpers ---------------------------------------------------------------------
     def _drain_events(self) -> None:
@@ -196,6 +204,7 @@ class AgentNode:
                 ev = self.inbox.event(j, sample.payload.to_bytes())
                 if ev is not None:
                     self.core.receive(ev.record())
+                    self.recv_wall.append((ev.agent, ev.seq, time.time()))
 
     def _answer_queries(self) -> None:
         while (query := self.queryable.try_recv()) is not None:
@@ -206,6 +215,7 @@ class AgentNode:
     def _publish(self, rec) -> None:
         payload = encode(Event.of(self.run, rec))
         self.pub_event.put(payload)
+        self.pub_wall.append(time.time())
         self.latest = payload
         self.sent["events"] += 1
         self.sent["event_bytes"] += len(payload)
@@ -229,6 +239,8 @@ class AgentNode:
         return {**self._counters(), "event_steps": list(self.core.counters.event_steps),
                 "x": np.asarray(self.x_log).ravel().tolist(), "e": list(self.e_log),
                 "sent": dict(self.sent), "max_lag": clock.max_lag if clock else 0.0,
+                "overrun_steps": clock.overrun_steps if clock else [],
+                "pub_wall": self.pub_wall, "recv_wall": self.recv_wall,
                 "scale": clock.scale if clock else None}
 
     def close(self) -> None:

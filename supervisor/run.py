@@ -201,6 +201,7 @@ class Supervisor:
             self.rec.jsonl("telemetry.jsonl", {"agent": msg.agent, **msg.data})
         else:
             self.p.summaries[msg.agent] = msg.data
+            self.rec.jsonl("agent_summaries.jsonl", {"agent": msg.agent, **msg.data})
             self.rec.log(f"agent {msg.agent}: summary at step {msg.data['step']}, "
                          f"{msg.data['events']} events", echo=False)
 

@@ -1,0 +1,136 @@
+"""Event latency between agent processes on loopback, beside a bare zenoh-python ping-pong.
+
+Usage: python bench/latency.py [--scale 4] [--T 5] [--pings 2000]
+
+1. ``etcnet run`` of the paper's example under the ``periodic`` rule (every agent
+   publishes every step): for every record, the wall time from the sender's
+   ``put`` to the moment the receiver drains it at its next step boundary and
+   hands it to the core (publish -> applied). That is bounded by one step of
+   wall time by design: records are used at the boundary after their stamp.
+2. A bare ping-pong between two client processes through a Python router, the
+   same topology as the agents: one-way = round trip / 2.
+Both run here, one after the other in the same invocation; the ratio is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+from protocol.netconfig import settings  # noqa: E402
+
+
+def conf(mode: str, connect=(), listen=()) -> zenoh.Config:
+    c = zenoh.Config()
+    for k, v in settings(mode, connect, listen):
+        c.insert_json5(k, v)
+    return c
+
+
+def etcnet_latency(scale: float, T: float) -> np.ndarray:
+    with tempfile.TemporaryDirectory() as tmp:
+        sc = Path(tmp) / "paper.toml"
+        sc.write_text((REPO / "scenarios" / "paper.toml").read_text().replace("T = 20.0", f"T = {T}"))
+        out = Path(tmp) / "run"
+        subprocess.run([sys.executable, "-m", "supervisor", "run", str(sc), "--rule", "periodic",
+                        "--scale", str(scale), "--out", str(out)], check=True, capture_output=True)
+        s = {int(k): v for k, v in _summaries(out).items()}
+    lat = []
+    for i, si in s.items():
+        for sender, seq, wall in si["recv_wall"]:
+            pub = s[sender]["pub_wall"]
+            if seq < len(pub):
+                lat.append(wall - pub[seq])
+    return np.array(lat)
+
+
+def _summaries(out: Path) -> dict:
+    found = {}
+    for line in (out / "agent_summaries.jsonl").read_text().splitlines():
+        obj = json.loads(line)
+        found[obj["agent"]] = obj
+    return found
+
+
+def pong(endpoint: str, key: str) -> None:
+    with zenoh.open(conf("client", [endpoint])) as s:
+        pub = s.declare_publisher(f"{key}/pong", congestion_control=zenoh.CongestionControl.BLOCK)
+        sub = s.declare_subscriber(f"{key}/ping")
+        token = s.liveliness().declare_token(f"{key}/pong-ready")
+        for sample in sub:
+            if sample.payload.to_bytes() == b"stop":
+                break
+            pub.put(sample.payload)
+        token.undeclare()
+        sub.undeclare()
+        pub.undeclare()
+
+
+def ping(endpoint: str, key: str, count: int) -> None:
+    with zenoh.open(conf("client", [endpoint])) as s:
+        live = s.liveliness().declare_subscriber(f"{key}/pong-ready", history=True)
+        live.recv()
+        pub = s.declare_publisher(f"{key}/ping", congestion_control=zenoh.CongestionControl.BLOCK)
+        sub = s.declare_subscriber(f"{key}/pong")
+        payload = bytes(160)  # about the size of one paper record
+        rtt = []
+        for _ in range(count):
+            t0 = time.perf_counter()
+            pub.put(payload)
+            sub.recv()
+            rtt.append(time.perf_counter() - t0)
+        pub.put(b"stop")
+        print(json.dumps(rtt))
+        for d in (live, sub, pub):
+            d.undeclare()
+
+
+def bare_one_way(count: int) -> np.ndarray:
+    from supervisor.session import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with zenoh.open(conf("router", listen=[endpoint])):
+        me = [sys.executable, __file__]
+        po = subprocess.Popen(me + ["--role", "pong", "--endpoint", endpoint])
+        pi = subprocess.run(me + ["--role", "ping", "--endpoint", endpoint, "--pings", str(count)],
+                            capture_output=True, text=True, check=True)
+        po.wait(timeout=30)
+    return np.array(json.loads(pi.stdout.strip().splitlines()[-1])) / 2
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--scale", type=float, default=4.0)
+    ap.add_argument("--T", type=float, default=5.0)
+    ap.add_argument("--pings", type=int, default=2000)
+    ap.add_argument("--role", choices=["pong", "ping"])
+    ap.add_argument("--endpoint")
+    a = ap.parse_args()
+    zenoh.init_log_from_env_or("error")
+    if a.role == "pong":
+        return pong(a.endpoint, "bench")
+    if a.role == "ping":
+        return ping(a.endpoint, "bench", a.pings)
+    ours = etcnet_latency(a.scale, a.T) * 1e3
+    bare = bare_one_way(a.pings) * 1e3
+    step_ms = 10.0 / a.scale
+    print(f"etcnet publish -> applied (periodic, scale {a.scale:g}, one step = {step_ms:.2f} ms wall, "
+          f"{ours.size} records): median {np.median(ours):.3f} ms, p99 {np.percentile(ours, 99):.3f} ms")
+    print(f"bare zenoh one-way via a Python router ({bare.size} pings, 160 B): median "
+          f"{np.median(bare):.3f} ms, p99 {np.percentile(bare, 99):.3f} ms")
+    print(f"ratio (median): {np.median(ours) / np.median(bare):.1f}x; etcnet's median is "
+          f"{np.median(ours) / step_ms:.0%} of a step: records wait for the next boundary by design")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,89 @@
+"""Largest time scale with zero overruns and zero late records, N = 6, 20, 50.
+
+Usage: python bench/realtime.py [--T 4] [--sizes 6,20,50] [--scales 0.5,1,2,4,8,16]
+
+For each size, ``etcnet run`` (real agent processes, embedded router) at
+increasing scales until a run shows an overrun or a late record; the largest
+clean scale is printed. N = 6 is the paper's example; 20 and 50 are random
+directed graphs with a spanning tree (about 3 in-neighbours each), the paper's
+oscillator, K designed, predictor rule with relay initialisation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def random_scenario(N: int, T: float, seed: int = 1) -> str:
+    rng = np.random.default_rng(seed)
+    adj = (rng.random((N, N)) < 2.0 / N) * 1.0
+    np.fill_diagonal(adj, 0)
+    for i in range(1, N):
+        adj[i, rng.integers(0, i)] = 1.0
+    lap = np.diag(adj.sum(1)) - adj
+    rows = ",\n  ".join("[" + ", ".join(f"{v:g}" for v in r) + "]" for r in lap)
+    x0 = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in rng.uniform(-1, 1, (N, 2)))
+    return (f'name = "random{N}"\n[system]\nA = [[0.0, 1.0], [-1.0, 0.0]]\nB = [[1.0], [1.0]]\n'
+            f"[graph]\nlaplacian = [\n  {rows}\n]\n[agents]\nx0 = [{x0}]\n"
+            f"[trigger]\nc1 = 0.6\nalpha = 0.05\n[run]\nh = 0.01\nT = {T}\n")
+
+
+def paper(T: float) -> str:
+    return (REPO / "scenarios" / "paper.toml").read_text().replace("T = 20.0", f"T = {T}")
+
+
+def run_once(text: str, scale: float, tmp: Path) -> dict:
+    sc = tmp / f"s{time.monotonic_ns()}.toml"
+    sc.write_text(text)
+    out = tmp / f"run{time.monotonic_ns()}"
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-m", "supervisor", "run", str(sc), "--scale", str(scale),
+                          "--out", str(out)], capture_output=True, text=True)
+    if res.returncode != 0:
+        return {"ok": False, "error": res.stderr.strip().splitlines()[-1:], "wall": time.monotonic() - t0}
+    s = json.loads((out / "summary.json").read_text())
+    over, late = sum(s["overruns"]), sum(s["late_records"])
+    return {"ok": over == 0 and late == 0, "overruns": over, "late": late,
+            "max_lag_ms": 1e3 * max(s["max_lag_s"]), "equal": s.get("events_equal_reference"),
+            "wall": time.monotonic() - t0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--T", type=float, default=4.0)
+    ap.add_argument("--sizes", default="6,20,50")
+    ap.add_argument("--scales", default="0.5,1,2,4,8,16")
+    a = ap.parse_args()
+    scales = [float(s) for s in a.scales.split(",")]
+    print(f"{'N':>4} {'scale':>6} {'overruns':>9} {'late':>5} {'max lag ms':>10} {'=ref':>5} {'wall s':>7}")
+    best = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for N in (int(n) for n in a.sizes.split(",")):
+            text = paper(a.T) if N == 6 else random_scenario(N, a.T)
+            best[N] = None
+            for scale in scales:
+                r = run_once(text, scale, Path(tmp))
+                if "error" in r:
+                    print(f"{N:>4} {scale:>6g} failed: {r['error']}")
+                    break
+                print(f"{N:>4} {scale:>6g} {r['overruns']:>9} {r['late']:>5} {r['max_lag_ms']:>10.2f} "
+                      f"{str(r['equal']):>5} {r['wall']:>7.1f}", flush=True)
+                if not r["ok"]:
+                    break
+                best[N] = scale
+    for N, s in best.items():
+        print(f"N = {N}: largest clean scale {s if s is not None else '< ' + str(scales[0])}")
+
+
+if __name__ == "__main__":
+    main()

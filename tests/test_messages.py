@@ -1,0 +1,55 @@
+"""Wire format: one encode, one strict decode, every rejection has its reason."""
+
+import msgpack
+import pytest
+
+from protocol import keys
+from protocol.errors import RejectError
+from protocol.messages import Control, Event, Expect, Inbox, Relay, Status, decode, encode
+
+EX = Expect("r1", None, 2, 10, 6)
+GOOD = Event("r1", 4, 3, 17, [0.5, -0.25], [0.125] * 10)
+
+
+@pytest.mark.parametrize("msg", [
+    GOOD,
+    Relay("r1", 2, 1, [0.1, 0.2], [0.0] * 10, [True, False, False, True, False]),
+    Status("r1", 3, "telemetry", {"step": 5, "x": [1.0, 2.0]}),
+    Control("r1", "start", {"t0": 1.5, "scale": 4.0}),
+])
+def test_round_trip(msg):
+    assert decode(encode(msg), EX, type(msg)) == msg
+
+
+@pytest.mark.parametrize("payload,reason", [
+    (b"\xc1", "undecodable"),
+    (msgpack.packb([1, 2, 3]), "undecodable"),
+    (encode(GOOD) + b"\x01", "trailing"),
+    (msgpack.packb({"v": 2, "type": "event"}), "version"),
+    (msgpack.packb({"v": 1, "type": "nope"}), "type"),
+    (msgpack.packb({"v": 1, "type": "event", "run": "r1"}), "fields"),
+    (encode(Event("r2", 4, 3, 17, [0.5, -0.25], [0.0] * 10)), "run"),
+    (encode(Event("r1", 4, 3, 17, [0.5], [0.0] * 10)), "shape"),
+    (encode(Event("r1", 4, 3, 17, [0.5, float("inf")], [0.0] * 10)), "non_finite"),
+    (encode(Event("r1", 4, -1, 17, [0.5, 0.1], [0.0] * 10)), "fields"),
+    (encode(Event("r1", 9, 3, 17, [0.5, 0.1], [0.0] * 10)), "fields"),
+])
+def test_each_rejection_names_its_reason(payload, reason):
+    with pytest.raises(RejectError) as err:
+        decode(payload, EX, Event)
+    assert err.value.reason == reason
+
+
+def test_inbox_counts_and_checks_key_and_sequence():
+    box = Inbox(EX)
+    assert box.event(4, encode(GOOD)) == GOOD
+    assert box.event(4, encode(GOOD)) is None          # same seq again
+    assert box.event(5, encode(GOOD)) is None          # key of agent 5, message of agent 4
+    assert box.event(4, b"junk") is None
+    assert box.rejected == {"seq_old": 1, "agent_mismatch": 1, "undecodable": 1}
+
+
+def test_keys_round_trip():
+    key = keys.agent_key("abc", 12, "event")
+    assert keys.parse_agent_key(key) == ("abc", 12, "event")
+    assert keys.parse_agent_key("etcnet/abc/control") is None
