@@ -45,7 +45,7 @@ def test_inbox_counts_and_checks_key_and_sequence():
     assert box.event(4, encode(GOOD)) == GOOD
     assert box.event(4, encode(GOOD)) is None          # same seq again
     assert box.event(5, encode(GOOD)) is None          # key of agent 5, message of agent 4
-    assert box.event(4, b"junk") is None
+    assert box.event(4, b"\xc1junk") is None
     assert box.rejected == {"seq_old": 1, "agent_mismatch": 1, "undecodable": 1}
 
 
