@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from protocol.core import AgentCore
+from protocol.generate import random_digraph
 from protocol.model import Model
 from protocol.reference import run_handshake
 from protocol.scenario import from_mapping
@@ -21,10 +22,7 @@ from protocol.scenario import from_mapping
 
 def scenario(N: int, rule: str, seed: int = 0):
     rng = np.random.default_rng(seed)
-    adj = (rng.random((N, N)) < 2.0 / N) * 1.0
-    np.fill_diagonal(adj, 0)
-    for i in range(1, N):
-        adj[i, rng.integers(0, i)] = 1.0
+    adj = random_digraph(N, rng)
     lap = np.diag(adj.sum(1)) - adj
     return from_mapping({
         "system": {"A": [[0.0, 1.0], [-1.0, 0.0]], "B": [[1.0], [1.0]]},

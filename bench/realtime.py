@@ -21,15 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
+from protocol.generate import random_digraph
+
 REPO = Path(__file__).resolve().parents[1]
 
 
 def random_scenario(N: int, T: float, seed: int = 1) -> str:
     rng = np.random.default_rng(seed)
-    adj = (rng.random((N, N)) < 2.0 / N) * 1.0
-    np.fill_diagonal(adj, 0)
-    for i in range(1, N):
-        adj[i, rng.integers(0, i)] = 1.0
+    adj = random_digraph(N, rng)
     lap = np.diag(adj.sum(1)) - adj
     rows = ",\n  ".join("[" + ", ".join(f"{v:g}" for v in r) + "]" for r in lap)
     x0 = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in rng.uniform(-1, 1, (N, 2)))

@@ -18,12 +18,10 @@ def paper():
 
 
 def random_graph(N: int, rng: np.random.Generator, p: float = 0.3) -> np.ndarray:
-    """A weighted digraph with a directed spanning tree rooted at 0."""
-    adj = (rng.random((N, N)) < p) * rng.uniform(0.5, 2.0, (N, N))
-    np.fill_diagonal(adj, 0.0)
-    for i in range(1, N):  # a random tree: i receives from an earlier node
-        adj[i, rng.integers(0, i)] = rng.uniform(0.5, 2.0)
-    return adj
+    """A weighted digraph with a directed spanning tree rooted at agent 1."""
+    from protocol.generate import random_digraph
+
+    return random_digraph(N, rng, p, (0.5, 2.0))
 
 
 def etcnet(*args: str, timeout: float = 120, **kw) -> subprocess.CompletedProcess:
