@@ -38,11 +38,13 @@ def errors(t: np.ndarray, enorm: np.ndarray, threshold: np.ndarray,
     fig, axes = plt.subplots(N, 1, figsize=(7, 1.6 * N), sharex=True, squeeze=False)
     for i in range(N):
         ax = axes[i, 0]
-        ax.plot(t, enorm[:, i], lw=0.8, label=r"$\|e_i\|$")
-        ax.plot(t, threshold, "k--", lw=0.8, label="threshold")
+        # log scale: the threshold decays by orders of magnitude and e resets to 0 at events
+        ax.semilogy(t, np.maximum(enorm[:, i], 1e-16), lw=0.8, label=r"$\|e_i\|$")
+        ax.semilogy(t, threshold, "k--", lw=0.8, label="threshold")
         steps = np.asarray(event_steps[i], dtype=int)
         if steps.size:
-            ax.plot(t[steps], enorm[steps, i], "r.", ms=3, label="event")
+            ax.semilogy(t[steps], enorm[steps, i], "r.", ms=3, label="event")
+        ax.set_ylim(max(1e-8, float(threshold.min()) / 100), float(threshold.max()) * 2)
         ax.set_ylabel(f"agent {i + 1}")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="upper right", ncol=3)
