@@ -6,7 +6,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 from protocol.reference import Trace, consensus_error, simulate
 from protocol.scenario import Scenario, load

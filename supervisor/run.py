@@ -12,7 +12,7 @@ import zenoh
 
 from protocol import keys
 from protocol.errors import ScenarioError
-from protocol.messages import Control, Event, Expect, Inbox, Status, encode
+from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import INITS, RULES, Scenario
 from supervisor.dashboard import Dashboard, View
 from supervisor.launcher import Launcher

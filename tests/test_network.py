@@ -6,7 +6,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 
 from tests.conftest import REPO, SCENARIOS, agent_pids, assert_gone, etcnet, lines, wait_for
