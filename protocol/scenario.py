@@ -229,13 +229,10 @@ def _matrix(value: Any, field: str, rows: int | None = None, cols: int | None = 
 
 
 def _adjacency(graph_d: Mapping[str, Any]) -> np.ndarray:
-    if "adjacency" in graph_d:
-        adj = _matrix(graph_d["adjacency"], "graph.adjacency")
-        field = "graph.adjacency"
-    else:
-        lap = _matrix(graph_d["laplacian"], "graph.laplacian")
-        field = "graph.laplacian"
-    mat = adj if field == "graph.adjacency" else lap
+    kind = "adjacency" if "adjacency" in graph_d else "laplacian"
+    field = f"graph.{kind}"
+    mat = _matrix(graph_d[kind], field)
+    adj = lap = mat
     N = mat.shape[0]
     if mat.shape != (N, N) or N < 2:
         raise ScenarioError(field, "a square N x N matrix with N >= 2", f"shape {mat.shape}")

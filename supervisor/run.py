@@ -12,6 +12,7 @@ import zenoh
 
 from protocol import keys
 from protocol.errors import ScenarioError
+from protocol.model import PREDICTOR_RULES
 from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import INITS, RULES, Scenario
 from supervisor.dashboard import Dashboard, View
@@ -64,7 +65,7 @@ class Supervisor:
         self.p = Progress()
         self.view = View(sc.N, sc.run.h, sc.run.T)
         n, N = sc.n, sc.N
-        theta = (N - 1) * n if sc.trigger.rule in ("predictor", "predictor-zoh") else 0
+        theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
         self.inbox = Inbox(Expect(self.run, None, n, theta, N))
         self.live = session.liveliness().declare_subscriber(keys.all_agents(self.run, "alive"),
                                                             history=True)
