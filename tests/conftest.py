@@ -44,7 +44,14 @@ def wait_for(predicate, timeout: float, what: str, poll: float = 0.01):
 
 
 def lines(path: Path) -> list[str]:
-    return path.read_text().splitlines() if path.exists() else []
+    """Complete lines of a file another process is still appending to.
+
+    A line without its newline is still being written, so it is left for the next read.
+    """
+    if not path.exists():
+        return []
+    text = path.read_text()
+    return text[:text.rfind("\n") + 1].splitlines()
 
 
 def agent_pids(run_dir: Path) -> dict[int, int]:
