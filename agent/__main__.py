@@ -34,7 +34,10 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
     p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
     p.add_argument("--clock-offset", type=float, default=0.0, metavar="SECONDS",
                    help="pretend this host's clock is off by SECONDS (tests)")
-    p.add_argument("--stop-grace", type=float, default=10.0, metavar="SECONDS")
+    p.add_argument("--stop-grace", type=float, default=10.0, metavar="SECONDS",
+                   help="after the summary, wait this long for the supervisor's stop")
+    p.add_argument("--supervisor-grace", type=float, default=5.0, metavar="SECONDS",
+                   help="stop if the supervisor's liveliness token stays gone this long")
     p.add_argument("-m", "--mode", choices=["peer", "client", "router"])
     p.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT")
     p.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT")
@@ -46,7 +49,8 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
     sc = sc.replace(init=a.init) if a.init else sc
     if not 1 <= a.id <= sc.N:
         p.error(f"--id: expected 1..{sc.N}, found {a.id}")
-    opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace)
+    opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
+                        a.supervisor_grace)
     return make_config(a.mode, a.connect, a.listen, a.config, a.cfg), sc, opts
 
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import gc
+import os
 import signal
+import socket
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -12,6 +14,8 @@ import numpy as np
 import zenoh
 
 from agent.clock import RealTimeClock
+from agent.refetch import Refetcher, SentLog, parse_from
+from agent.watch import Watch
 from protocol import keys
 from protocol.core import AgentCore
 from protocol.handshake import Handshake, handshake_rounds
@@ -32,6 +36,7 @@ class AgentOptions:
     telemetry_every: int = 5
     clock_offset: float = 0.0
     stop_grace: float = 10.0
+    supervisor_grace: float = 5.0
 
 
 class Stopped(Exception):
@@ -58,8 +63,10 @@ class AgentNode:
         self.core = AgentCore(self.model, self.id)
         self.inbox = Inbox(Expect(self.run, None, self.model.n, self.model.theta_size, self.model.N))
         self.stopping = False
+        self.supervisor_lost = False
         self.sent = {"events": 0, "event_bytes": 0, "handshake": 0, "handshake_bytes": 0}
-        self.latest: bytes | None = None
+        self.sent_log = SentLog()
+        self.refetch = Refetcher(session, self.run)
         self.clock: RealTimeClock | None = None
         self.x_log = [self.core.x.copy()]
         self.pub_wall: list[float] = []
@@ -79,6 +86,9 @@ class AgentNode:
         self.sub_relay = {j: s.declare_subscriber(keys.agent_key(run, j, "handshake")) for j in nbrs}
         self.sub_control = s.declare_subscriber(keys.control_key(run))
         self.queryable = s.declare_queryable(keys.agent_key(run, self.id, "latest"))
+        self.watch = Watch(s, run, nbrs)
+        # the one callback: a clock reading is only worth something if taken on arrival
+        self.clock_q = s.declare_queryable(keys.agent_key(run, self.id, "clock"), self._on_clock_query)
         # the token comes last: when the supervisor sees it, every subscriber above exists
         self.token = s.liveliness().declare_token(keys.agent_key(run, self.id, "alive"))
 
@@ -91,7 +101,7 @@ class AgentNode:
             self._wait_control("handshake")
             self._handshake()
             self._initial_records()
-            self._status("ready", {"clock": time.time() + self.opts.clock_offset})
+            self._status("ready", {"host": socket.gethostname(), "pid": os.getpid()})
             start = self._wait_control("start")
             self._realtime(float(start.data["t0"]), float(start.data["scale"]))
         except Stopped:
@@ -103,6 +113,12 @@ class AgentNode:
             except Stopped:
                 pass
         return 0
+
+    def _on_clock_query(self, query: zenoh.Query) -> None:
+        now = time.time() + self.opts.clock_offset
+        data = {"clock": now, "host": socket.gethostname(), "pid": os.getpid()}
+        query.reply(keys.agent_key(self.run, self.id, "clock"),
+                    encode(Status(self.run, self.id, "clock", data)))
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
         self.stopping = True
@@ -121,6 +137,13 @@ class AgentNode:
     def _poll_control(self) -> Control | None:
         if self.stopping:
             raise Stopped()
+        for j in self.watch.poll():
+            # back after an outage (router restart, agent restart): anything newer was lost
+            self.refetch.ask(j, self.inbox.last_seq.get(j, -1) + 1)
+        if self.watch.supervisor_gone_for() > self.opts.supervisor_grace:
+            self.supervisor_lost = True
+            self.stopping = True
+            raise Stopped()
         while (sample := self.sub_control.try_recv()) is not None:
             msg = self.inbox.other(None, sample.payload.to_bytes(), Control)
             if msg is None:
@@ -128,9 +151,6 @@ class AgentNode:
             if msg.kind == "stop":
                 self.stopping = True
                 raise Stopped()
-            if msg.kind == "ping":
-                self._status("ready", {"pong": msg.data, "clock": time.time() + self.opts.clock_offset})
-                continue
             return msg
         return None
 
@@ -201,22 +221,36 @@ class AgentNode:
     def _drain_events(self) -> None:
         for j, sub in self.sub_event.items():
             while (sample := sub.try_recv()) is not None:
-                ev = self.inbox.event(j, sample.payload.to_bytes())
-                if ev is not None:
-                    self.core.receive(ev.record())
-                    self.recv_wall.append((ev.agent, ev.seq, time.time()))
+                self._take(j, sample.payload.to_bytes())
+        for j, payload in self.refetch.poll():
+            self._take(j, payload)
+        for j in self.sub_event:
+            first = self.inbox.first_missing(j)
+            if first is not None:
+                self.refetch.ask(j, first)
+
+    def _take(self, j: int, payload: bytes) -> None:
+        ev = self.inbox.event(j, payload)
+        if ev is not None:
+            self.core.receive(ev.record())
+            self.recv_wall.append((ev.agent, ev.seq, time.time()))
 
     def _answer_queries(self) -> None:
+        key = keys.agent_key(self.run, self.id, "latest")
         while (query := self.queryable.try_recv()) is not None:
-            if self.latest is not None:
-                query.reply(keys.agent_key(self.run, self.id, "latest"), self.latest)
+            try:
+                for payload in self.sent_log.since(parse_from(query)):
+                    query.reply(key, payload)
+            except ValueError as exc:
+                self.inbox.count("query")
+                query.reply_err(str(exc))
             query.drop()
 
     def _publish(self, rec) -> None:
         payload = encode(Event.of(self.run, rec))
         self.pub_event.put(payload)
         self.pub_wall.append(time.time())
-        self.latest = payload
+        self.sent_log.add(rec.seq, payload)
         self.sent["events"] += 1
         self.sent["event_bytes"] += len(payload)
 
@@ -227,7 +261,10 @@ class AgentNode:
         c, clock = self.core.counters, self.clock
         return {"step": self.core.s, "events": c.events, "late": c.late, "stale": c.stale,
                 "superseded": c.superseded, "overruns": clock.overruns if clock else 0,
-                "rejected": dict(self.inbox.rejected)}
+                "rejected": dict(self.inbox.rejected), "gaps": self.inbox.gaps,
+                "refetched": self.inbox.refetched, "unrecovered": self.inbox.unrecovered(),
+                "queries": self.refetch.queries, "supervisor_outages": self.watch.outages,
+                "supervisor_lost": self.supervisor_lost}
 
     def _telemetry(self) -> dict:
         return {**self._counters(), "x": self.core.x.tolist(), "e": self.core.error_norm,
@@ -245,6 +282,8 @@ class AgentNode:
 
     def close(self) -> None:
         """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""
+        self.watch.undeclare()
+        self.clock_q.undeclare()
         for obj in [self.token, self.queryable, self.sub_control, *self.sub_event.values(),
                     *self.sub_relay.values(), self.pub_event, self.pub_relay, self.pub_status]:
             obj.undeclare()

@@ -187,8 +187,10 @@ class AgentCore:
     def _apply(self, rec: Record) -> bool:
         j = rec.agent - 1
         if rec.seq <= self.recv_seq.get(j, -1):
+            # a newer record already set the predictor of j; a refetched older one still
+            # owes thetahat_i its reset at its own stamp
             self.counters.superseded += 1
-            return False
+            return self._owe_reset(rec)
         zeta = rec.zeta
         for _ in range(self.s - rec.step):
             zeta = self.phi_rec[j] @ zeta
@@ -204,6 +206,12 @@ class AgentCore:
             self._set_block(self.s, j, self.x - zeta[:self.n])
             return False
         self.resets.setdefault(rec.step, {})[j] = rec.x
+        return True
+
+    def _owe_reset(self, rec: Record) -> bool:
+        if self.phi_theta is None or self.s - rec.step >= self.H - 1:
+            return False
+        self.resets.setdefault(rec.step, {})[rec.agent - 1] = rec.x
         return True
 
     def _set_block(self, step: int, j: int, value: np.ndarray) -> None:

@@ -4,7 +4,7 @@ Grouped by direction:
 
 - agent -> agent: :class:`Event` (a record), :class:`Relay` (handshake round);
 - agent -> supervisor: :class:`Status` (kind ready, telemetry or summary);
-- supervisor -> agents: :class:`Control` (kind handshake, start, stop, ping).
+- supervisor -> agents: :class:`Control` (kind handshake, start, stop).
 
 :func:`decode` rejects with a :class:`~protocol.errors.RejectError` whose
 ``reason`` is a short counter key; nothing it rejects reaches the core.
@@ -24,8 +24,10 @@ from protocol.errors import RejectError
 from protocol.handshake import HandshakeMsg
 
 VERSION = 1
+# a sender keeps this many records for refetch; older gaps can only be superseded
+MAX_GAP = 256
 REASONS = ("undecodable", "trailing", "version", "type", "fields", "run", "agent_mismatch",
-           "shape", "non_finite", "seq_old")
+           "shape", "non_finite", "seq_old", "query")
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,7 @@ class Relay:
 
 @dataclass(frozen=True)
 class Status:
-    """Agent -> supervisor: ``kind`` is ready, telemetry or summary; ``data`` by kind."""
+    """Agent -> supervisor: ``kind`` is ready, telemetry, summary or clock; ``data`` by kind."""
 
     TYPE: ClassVar[str] = "status"
     run: str
@@ -82,7 +84,7 @@ class Status:
 
 @dataclass(frozen=True)
 class Control:
-    """Supervisor -> agents: ``kind`` is handshake, start, stop or ping; ``data`` by kind."""
+    """Supervisor -> agents: ``kind`` is handshake, start or stop; ``data`` by kind."""
 
     TYPE: ClassVar[str] = "control"
     run: str
@@ -91,8 +93,8 @@ class Control:
 
 
 MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control)}
-STATUS_KINDS = ("ready", "telemetry", "summary")
-CONTROL_KINDS = ("handshake", "start", "stop", "ping")
+STATUS_KINDS = ("ready", "telemetry", "summary", "clock")
+CONTROL_KINDS = ("handshake", "start", "stop")
 
 
 def encode(msg: Event | Relay | Status | Control) -> bytes:
@@ -198,19 +200,46 @@ class Inbox:
     def __init__(self, expect: Expect) -> None:
         self.expect = expect
         self.last_seq: dict[int, int] = {}
+        self.missing: dict[int, set[int]] = {}
+        self.gaps = 0
+        self.refetched = 0
+        self.beyond = 0
         self.rejected: dict[str, int] = {}
 
     def event(self, key_agent: int, payload: bytes) -> Event | None:
-        """A new record from ``key_agent``, or None (rejected and counted)."""
+        """A new record from ``key_agent``, or None (rejected and counted).
+
+        A sequence number that jumps marks the ones skipped as missing (a gap); a missing
+        one that arrives later (refetched) is accepted once; any other old one is rejected.
+        """
         try:
             msg = decode(payload, _with_key(self.expect, key_agent), Event)
-            if msg.seq <= self.last_seq.get(msg.agent, -1):
-                raise RejectError("seq_old", f"seq {msg.seq} after {self.last_seq[msg.agent]}")
+            last = self.last_seq.get(msg.agent, -1)
+            missing = self.missing.setdefault(msg.agent, set())
+            if msg.seq <= last and msg.seq not in missing:
+                raise RejectError("seq_old", f"seq {msg.seq} after {last}")
         except RejectError as exc:
             self.count(exc.reason)
             return None
-        self.last_seq[msg.agent] = msg.seq
+        if msg.seq > last:
+            first = max(last + 1, msg.seq - MAX_GAP)
+            missing.update(range(first, msg.seq))
+            self.gaps += msg.seq - last - 1
+            self.beyond += first - last - 1
+            self.last_seq[msg.agent] = msg.seq
+        else:
+            missing.discard(msg.seq)
+            self.refetched += 1
         return msg
+
+    def first_missing(self, agent: int) -> int | None:
+        """The oldest sequence number of ``agent`` known to be lost, if any."""
+        missing = self.missing.get(agent)
+        return min(missing) if missing else None
+
+    def unrecovered(self) -> int:
+        """Sequence numbers found missing and never refetched."""
+        return self.beyond + sum(len(m) for m in self.missing.values())
 
     def other(self, key_agent: int | None, payload: bytes, want: type) -> Any:
         """Any other message type, or None (rejected and counted)."""

@@ -54,6 +54,9 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
         "overruns": per("overruns"), "max_lag_s": per("max_lag"),
         "agents_lost": sorted(p.lost), "steps_done": per("step"),
         "interrupted": p.interrupted, "final_step": int(x.shape[0] - 1) if x is not None else None,
+        "refused": p.refused, "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
+        "gaps": per("gaps", 0), "refetched": per("refetched", 0),
+        "unrecovered": per("unrecovered", 0), "refetch_queries": per("queries", 0),
     })
     return out, x, e, steps
 
@@ -113,22 +116,30 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
     if net["interrupted"]:
         lines += ["", "**Interrupted (SIGINT)**: partial run, up to step "
                   f"{_fmt(net['final_step'])} of {sc.run.steps}."]
+    if net["refused"]:
+        lines += ["", f"**Start refused**: {net['refused']}."]
     if net["agents_lost"]:
         lines += ["", f"**Agents lost** (liveliness gone before their summary): {net['agents_lost']}."]
-    lines += ["", "| agent | events | reference | min inter-event (s) | bytes sent | late | overruns | "
-              "rejected | status |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += ["", "| agent | events | reference | min inter-event (s) | bytes sent | late | gaps | "
+              "refetched | overruns | rejected | clock offset (ms) | status |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for i in range(sc.N):
         status = "lost" if (i + 1) in net["agents_lost"] else "ok"
+        clock = net["clocks"].get(str(i + 1))
+        offset = f"{clock['offset'] * 1e3:+.3f} +- {clock['rtt'] * 5e2:.3f}" if clock else "n/a"
         lines.append(f"| {i + 1} | {net['events'][i]} | {ref['events'][i]} | "
                      f"{_fmt(net['min_inter_event'][i], '.2f')} | {_fmt(net['bytes'][i])} | "
-                     f"{_fmt(net['late_records'][i])} | {_fmt(net['overruns'][i])} | "
-                     f"{sum((net['rejected_per_agent'][i] or {}).values())} | {status} |")
+                     f"{_fmt(net['late_records'][i])} | {net['gaps'][i]} | {net['refetched'][i]} | "
+                     f"{_fmt(net['overruns'][i])} | "
+                     f"{sum((net['rejected_per_agent'][i] or {}).values())} | {offset} | {status} |")
     lines += ["", f"- events after t = 0: network {net['events_total']}, reference {ref['events_total']}; "
               f"messages {net['messages']} (t = 0 included), handshake {net['handshake_messages']}",
               f"- final consensus error `||delta(T)||`: network "
               f"{_fmt(net['consensus_error_final'], '.6e')}, reference {ref['consensus_error_final']:.6e}"
               + (f" (difference {net['consensus_error_diff']:.1e})" if "consensus_error_diff" in net else ""),
               f"- rejected messages by reason: {net['rejected'] or 'none'}",
+              f"- sequence gaps seen by receivers {sum(net['gaps'])}, refetched "
+              f"{sum(net['refetched'])}, never recovered {sum(net['unrecovered'])}",
               f"- events equal to the reference: {net.get('events_equal_reference', 'n/a (incomplete run)')}",
               ""]
     names = {"states": "State trajectories", "errors": "Measurement error and threshold",

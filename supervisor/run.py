@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import secrets
+import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import zenoh
@@ -15,6 +16,7 @@ from protocol.errors import ScenarioError
 from protocol.model import PREDICTOR_RULES
 from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import INITS, RULES, Scenario
+from supervisor.clocks import measure
 from supervisor.dashboard import Dashboard, View
 from supervisor.launcher import Launcher
 from supervisor.recorder import Recorder
@@ -39,6 +41,7 @@ class RunOptions:
     endpoint: str = ""
     agent_flags: tuple[str, ...] = ()
     run_id: str = ""
+    clock_tolerance: float | None = None
 
 
 @dataclass
@@ -52,6 +55,12 @@ class Progress:
     events_seen: dict[int, list[int]] = field(default_factory=dict)
     interrupted: bool = False
     t0: float | None = None
+    clocks: dict[int, dict] = field(default_factory=dict)
+    refused: str | None = None
+
+
+class StartRefused(Exception):
+    """A check before the start failed; the message says which agent and why."""
 
 
 class Supervisor:
@@ -85,6 +94,7 @@ class Supervisor:
             self.rec.log(f"all {self.sc.N} agents joined; handshake")
             self._control("handshake")
             self._wait(lambda: len(self.p.ready) == self.sc.N, "every agent ready")
+            self._check_clocks()
             self.p.t0 = time.time() + self.opts.start_lead
             self.rec.log(f"start: t0 = {self.p.t0:.3f}, scale {self.opts.scale:g}")
             self._control("start", {"t0": self.p.t0, "scale": self.opts.scale})
@@ -92,6 +102,9 @@ class Supervisor:
         except KeyboardInterrupt:
             self.p.interrupted = True
             self.rec.log("interrupted (SIGINT): stopping every agent")
+        except StartRefused as exc:
+            self.p.refused = str(exc)
+            self.rec.log(f"START REFUSED: {exc}")
         finally:
             self._stop()
         from supervisor.netreport import write_outputs
@@ -108,6 +121,23 @@ class Supervisor:
                     "--rule", self.sc.trigger.rule, "--init", self.sc.init, *self.opts.agent_flags]
             proc = self.launcher.spawn(i, argv)
             self.rec.log(f"agent {i}: pid {proc.pid}", echo=False)
+
+    def _check_clocks(self) -> None:
+        # t0 is a wall-clock instant: an agent whose clock is off runs its boundaries off
+        tol = self.opts.clock_tolerance
+        tol = self.sc.run.h / (10 * self.opts.scale) if tol is None else tol
+        bad = []
+        for i in range(1, self.sc.N + 1):
+            reading = measure(self.s, self.run, i, self.inbox)
+            if reading is None:
+                raise StartRefused(f"agent {i} did not answer the clock query")
+            self.p.clocks[i] = {**asdict(reading), "tolerance": tol}
+            self.rec.log(reading.describe(), echo=False)
+            if reading.refused(tol):
+                bad.append(reading.describe())
+        if bad:
+            raise StartRefused("; ".join(bad) + f": beyond the tolerance of {tol * 1e3:.3f} ms "
+                               "(a tenth of a step unless --clock-tolerance says otherwise)")
 
     def _wait(self, done, what: str) -> None:
         deadline = time.monotonic() + self.opts.join_timeout
@@ -226,6 +256,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
     p.add_argument("--grace", type=float, default=3.0, metavar="SECONDS")
     p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
+    p.add_argument("--clock-tolerance", type=float, metavar="SECONDS",
+                   help="largest agent clock offset accepted at start (default: a tenth of a "
+                        "step in wall time, h / (10 scale))")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -248,7 +281,7 @@ def main(args: argparse.Namespace) -> int:
         mode = args.mode or "router"
     conf = make_config(mode, args.connect, listen, args.config, args.cfg)
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
-                      endpoint=endpoint, run_id=run_id)
+                      endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance)
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
         sup = Supervisor(session, sc, opts)
@@ -259,4 +292,7 @@ def main(args: argparse.Namespace) -> int:
         finally:
             sup.close()
     print(f"wrote {out / 'report.md'}")
+    if summary.get("refused"):
+        print(f"etcnet: start refused: {summary['refused']}", file=sys.stderr)
+        return 3
     return 130 if summary.get("interrupted") else 0

@@ -116,6 +116,28 @@ def test_records_out_of_order_replay_in_stamp_order(paper):
     np.testing.assert_allclose(me.theta, expected, rtol=1e-10, atol=1e-12)
 
 
+def test_refetched_older_record_still_resets_its_stamp(paper):
+    """A record lost and refetched after a newer one of the same sender: the newer one
+    keeps the predictor of that sender, the older one still owes thetahat its reset."""
+    rng = np.random.default_rng(3)
+    both = _receiver(paper)
+    size, n = both.model.theta_size, 2
+    older, newer = _fake(5, 1, 20, rng, size), _fake(5, 2, 25, rng, size)
+    refetch, lost = copy.deepcopy(both), copy.deepcopy(both)
+    _run([both, refetch, lost], 30)
+    both.receive(older)
+    for core in (both, refetch, lost):
+        core.receive(newer)
+    _run([both, refetch, lost], 1)
+    refetch.receive(older)                 # arrives one step after the newer one
+    _run([both, refetch, lost], 1)
+    assert refetch.counters.superseded == 1 and not any(c.counters.events for c in (both, refetch))
+    np.testing.assert_allclose(refetch.recv[4], both.recv[4], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(refetch.theta, both.theta, rtol=1e-12, atol=1e-14)
+    # the older reset matters: without it thetahat differs
+    assert np.abs(lost.theta - both.theta).max() > 1e-6
+
+
 def test_reference_with_late_bus_still_reaches_consensus(paper):
     summary, _ = simulate(paper, latency=3)
     assert sum(summary["late_records"]) > 0

@@ -53,3 +53,25 @@ def test_keys_round_trip():
     key = keys.agent_key("abc", 12, "event")
     assert keys.parse_agent_key(key) == ("abc", 12, "event")
     assert keys.parse_agent_key("etcnet/abc/control") is None
+
+
+def test_inbox_marks_gaps_and_accepts_each_missing_record_once():
+    box = Inbox(EX)
+    ev = {seq: encode(Event("r1", 4, seq, 10 * seq, [0.5, 0.1], [0.0] * 10)) for seq in range(6)}
+    assert box.event(4, ev[0]) is not None
+    assert box.event(4, ev[4]) is not None             # 1, 2, 3 lost on the way
+    assert (box.gaps, box.first_missing(4), box.unrecovered()) == (3, 1, 3)
+    assert box.event(4, ev[2]).seq == 2                # refetched
+    assert box.event(4, ev[2]) is None                 # but only once
+    assert box.event(4, ev[1]) is not None and box.event(4, ev[3]) is not None
+    assert (box.refetched, box.unrecovered(), box.first_missing(4)) == (3, 0, None)
+    assert box.rejected == {"seq_old": 1}
+
+
+def test_a_forged_huge_sequence_number_costs_bounded_memory():
+    from protocol.messages import MAX_GAP
+
+    box = Inbox(EX)
+    box.event(4, encode(Event("r1", 4, 10**12, 1, [0.5, 0.1], [0.0] * 10)))
+    assert len(box.missing[4]) == MAX_GAP
+    assert box.unrecovered() == 10**12
