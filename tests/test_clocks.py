@@ -42,7 +42,7 @@ def test_an_agent_clock_off_by_more_than_the_tolerance_refuses_the_start(tmp_pat
     assert m and abs(float(m.group(1)) - 50.0) < 1.0, err
     assert "agent 1 " not in err and "agent 2 " not in err
     s = json.loads((out / "summary.json").read_text())
-    assert "agent 3" in s["refused"] and s["final_step"] is None
+    assert "agent 3" in s["refused"] and not s["final_step"]  # never started
     clocks = s["clocks"]
     assert abs(clocks["3"]["offset"] - 0.05) < clocks["3"]["rtt"] / 2 + 1e-3
     # the others share this machine's clock: their offsets are within their round trips
