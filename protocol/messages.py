@@ -120,7 +120,8 @@ def decode(payload: bytes, expect: Expect, want: type | None = None) -> Any:
     body = _unpack(payload)
     if body.get("v") != VERSION:
         raise RejectError("version", f"expected {VERSION}, found {body.get('v')!r}")
-    cls = MESSAGES.get(body.get("type"))
+    kind = body.get("type")
+    cls = MESSAGES.get(kind) if isinstance(kind, str) else None
     if cls is None or (want is not None and cls is not want):
         raise RejectError("type", f"found {body.get('type')!r}")
     names = {f.name for f in fields(cls)}

@@ -30,6 +30,19 @@ def consensus_error(x: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(d * d, axis=(-2, -1)))
 
 
+SETTLE_LEVEL = 1e-2
+
+
+def settle_time(err: np.ndarray, h: float, level: float = SETTLE_LEVEL) -> float | None:
+    """First time from which ``err`` (one value per step) stays below ``level``; None if never."""
+    above = np.flatnonzero(np.asarray(err) >= level)
+    if above.size == 0:
+        return 0.0
+    if above[-1] == len(err) - 1:
+        return None
+    return float((above[-1] + 1) * h)
+
+
 def summarize(event_steps: list[list[int]], h: float, x_final: np.ndarray,
               handshake_messages: int) -> dict:
     """The keys ``simulate --json`` and ``summary.json`` share."""

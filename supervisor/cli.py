@@ -67,6 +67,12 @@ def cmd_router(args: argparse.Namespace) -> int:
     return router_main(args)
 
 
+def cmd_delay_proxy(args: argparse.Namespace) -> int:
+    from supervisor.delayproxy import main as proxy_main
+
+    return proxy_main(args)
+
+
 def add_zenoh_flags(p: argparse.ArgumentParser) -> None:
     """The standard zenoh-python connection flags."""
     p.add_argument("-m", "--mode", choices=["peer", "client", "router"], help="zenoh session mode")
@@ -104,6 +110,10 @@ def parser() -> argparse.ArgumentParser:
     ro.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT")
     ro.add_argument("-c", "--config", metavar="FILE")
     ro.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE")
+    dp = sub.add_parser("delay-proxy", help="a TCP proxy that delays every byte (tc netem stand-in)")
+    from supervisor.delayproxy import add_arguments as proxy_arguments
+
+    proxy_arguments(dp)
     return p
 
 
@@ -113,13 +123,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cmd_agent(argparse.Namespace(), argv[1:])
     args = parser().parse_args(argv)
     handlers = {"check": cmd_check, "simulate": cmd_simulate, "reproduce": cmd_reproduce,
-                "run": cmd_run, "router": cmd_router}
+                "run": cmd_run, "router": cmd_router, "delay-proxy": cmd_delay_proxy}
     try:
         return handlers[args.cmd](args)
     except TheoryError as exc:
         print(f"etcnet: refused: {exc}", file=sys.stderr)
         return 2
-    except EtcnetError as exc:
+    except (EtcnetError, ValueError) as exc:
         print(f"etcnet: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from protocol.reference import consensus_error, simulate, summarize
+from protocol.reference import SETTLE_LEVEL, consensus_error, settle_time, simulate, summarize
 from protocol.scenario import Scenario
 from supervisor import figures
 from supervisor.outputs import write_json
@@ -75,6 +75,10 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
         net["events_equal_reference"] = net["events"] == ref["events"]
         net["consensus_error_diff"] = abs(net["consensus_error_final"] - ref["consensus_error_final"])
         net["max_state_diff"] = float(np.abs(x - trace.x).max())
+    if x is not None:
+        net["settle_level"] = SETTLE_LEVEL
+        net["settle_time"] = settle_time(consensus_error(x), sc.run.h)
+        net["settle_time_reference"] = settle_time(consensus_error(trace.x), sc.run.h)
     write_json(net, opts.out / "summary.json")
     figs = _figures(sc, opts, x, e, steps, trace) if x is not None else {}
     (opts.out / "report.md").write_text(_report(sc, net, figs))
@@ -141,6 +145,8 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
               f"- sequence gaps seen by receivers {sum(net['gaps'])}, refetched "
               f"{sum(net['refetched'])}, never recovered {sum(net['unrecovered'])}",
               f"- events equal to the reference: {net.get('events_equal_reference', 'n/a (incomplete run)')}",
+              f"- consensus error below {SETTLE_LEVEL:g} for good from t = "
+              f"{_fmt(net.get('settle_time'), '.2f')} s (reference {_fmt(net.get('settle_time_reference'), '.2f')} s)",
               ""]
     names = {"states": "State trajectories", "errors": "Measurement error and threshold",
              "raster": "Event raster", "consensus": "Consensus error, network and reference"}

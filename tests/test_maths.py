@@ -109,3 +109,12 @@ def test_stabilizable_and_spanning_tree_detect_failures():
     assert spanning_tree_roots(two_islands) == []
     chain = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
     assert spanning_tree_roots(chain) == [0]
+
+
+def test_settle_time_is_the_last_crossing_of_the_level():
+    from protocol.reference import settle_time
+
+    err = np.array([1.0, 0.5, 0.001, 0.2, 0.005, 0.001])
+    assert settle_time(err, 0.1, 0.01) == pytest.approx(0.4)
+    assert settle_time(err[:4], 0.1, 0.01) is None
+    assert settle_time(err[4:], 0.1, 0.01) == 0.0

@@ -5,75 +5,15 @@ in a fourth; they reach each other only through the namespaces' interfaces.
 """
 
 import json
-import os
-import signal
+import shutil
 import subprocess
-import sys
 
 import pytest
 
-from tests.conftest import REPO, SCENARIOS, assert_gone
+from tests.conftest import SCENARIOS, assert_gone
+from tests.netns import Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
-
-SUBNET = "10.231.7"
-HOSTS = ("router", "agentsA", "agentsB", "super")
-
-
-def _ip(*args: str, ns: str | None = None) -> None:
-    cmd = ["ip", "netns", "exec", ns, "ip", *args] if ns else ["ip", *args]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=20)
-
-
-class Namespaces:
-    """Namespaces ``etc<pid><host>`` on a bridge in a switch namespace; removed on close."""
-
-    def __init__(self) -> None:
-        tag = f"etc{os.getpid() % 100000}"
-        self.switch = f"{tag}sw"
-        self.ns = {h: f"{tag}{h[:5]}{k}" for k, h in enumerate(HOSTS)}
-        self.addr = {h: f"{SUBNET}.{k + 1}" for k, h in enumerate(HOSTS)}
-        self.made: list[str] = []
-        self.procs: list[subprocess.Popen] = []
-
-    def up(self) -> None:
-        _ip("netns", "add", self.switch)
-        self.made.append(self.switch)
-        _ip("link", "add", "br0", "type", "bridge", ns=self.switch)
-        _ip("link", "set", "br0", "up", ns=self.switch)
-        for k, host in enumerate(HOSTS):
-            ns = self.ns[host]
-            _ip("netns", "add", ns)
-            self.made.append(ns)
-            inner, outer = f"eth{k}x{os.getpid() % 1000}", f"sw{k}x{os.getpid() % 1000}"
-            _ip("link", "add", inner, "type", "veth", "peer", "name", outer)
-            _ip("link", "set", inner, "netns", ns)
-            _ip("link", "set", outer, "netns", self.switch)
-            _ip("link", "set", outer, "master", "br0", "up", ns=self.switch)
-            _ip("addr", "add", f"{self.addr[host]}/24", "dev", inner, ns=ns)
-            _ip("link", "set", inner, "up", ns=ns)
-            _ip("link", "set", "lo", "up", ns=ns)
-
-    def spawn(self, host: str, argv: list[str], log) -> subprocess.Popen:
-        proc = subprocess.Popen(["ip", "netns", "exec", self.ns[host], sys.executable, *argv],
-                                cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
-                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
-        self.procs.append(proc)
-        return proc
-
-    def close(self) -> None:
-        for p in self.procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in self.procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5)
-        for ns in reversed(self.made):
-            subprocess.run(["ip", "netns", "delete", ns], capture_output=True, timeout=20)
-
 
 @pytest.fixture
 def testbed():
@@ -90,24 +30,29 @@ def testbed():
 
 
 def test_paper_example_across_four_hosts(testbed, tmp_path):
-    run, router = "multihost1", f"tcp/{testbed.addr['router']}:7447"
-    scenario = str(SCENARIOS / "paper.toml")
-    logs = (tmp_path / "logs.txt").open("w")
-    testbed.spawn("router", ["-m", "supervisor", "router", "-l", router], logs)
-    agents = [testbed.spawn("agentsA" if i <= 3 else "agentsB",
-                            ["-m", "agent", scenario, "--id", str(i), "--run", run, "-e", router], logs)
-              for i in range(1, 7)]
     out = tmp_path / "run"
-    sup = testbed.spawn("super", ["-m", "supervisor", "run", scenario, "--external", "--run-id", run,
-                                  "-e", router, "--scale", "4", "--out", str(out)], logs)
-    assert sup.wait(timeout=180) == 0, (tmp_path / "logs.txt").read_text()[-3000:]
-    for a in agents:
-        assert a.wait(timeout=30) == 0
+    code, agents = run_across(testbed, out, "multihost1", scale=4)
+    assert code == 0 and agents == [0] * 6, (tmp_path / "multihost1.log").read_text()[-3000:]
     s = json.loads((out / "summary.json").read_text())
     assert s["final_step"] == 2000 and s["agents_lost"] == []
     assert s["consensus_error_final"] < 1e-2
     if sum(s["late_records"]) == 0:
         assert s["events"] == s["reference"]["events"]
         assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9
+    testbed.close()
+    assert_gone([p.pid for p in testbed.procs])
+
+
+@pytest.mark.skipif(shutil.which("nft") is None, reason="nftables (nft) is not installed")
+def test_50_ms_delay_and_5_percent_loss_still_reach_consensus(testbed, tmp_path):
+    out = tmp_path / "run"
+    code, agents = run_across(testbed, out, "netem1", scale=1, delay_ms=50, loss=0.05)
+    assert code == 0 and agents == [0] * 6, (tmp_path / "netem1.log").read_text()[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["final_step"] == 2000 and s["agents_lost"] == []
+    assert sum(s["late_records"]) > 0           # 50 ms is five steps: every record is late
+    assert s["consensus_error_final"] < 1e-2 and s["settle_time"] is not None
+    assert sum(s["unrecovered"]) == 0           # every gap, if any, was refetched
+    assert min(c["rtt"] for c in s["clocks"].values()) > 0.09  # 4 proxy hops of 25 ms
     testbed.close()
     assert_gone([p.pid for p in testbed.procs])

@@ -1,0 +1,104 @@
+"""Wire format: round trip of every message type (hypothesis) and a fuzz of decode."""
+
+import math
+
+import msgpack
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocol.errors import RejectError
+from protocol.messages import (CONTROL_KINDS, REASONS, STATUS_KINDS, Control, Event, Expect, Inbox,
+                               Relay, Status, decode, encode)
+
+RUN = "fz"
+N, n = 6, 2
+THETA = (N - 1) * n
+EXPECT = Expect(RUN, None, n, THETA, N)
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+vec = lambda k: st.lists(finite, min_size=k, max_size=k)  # noqa: E731
+agent = st.integers(1, N)
+count = st.integers(0, 2**63 - 1)
+scalar = st.one_of(st.integers(-2**63, 2**63 - 1), finite, st.text(max_size=20), st.booleans(),
+                   st.none())
+data = st.dictionaries(st.text(max_size=10),
+                       st.one_of(scalar, st.lists(scalar, max_size=5)), max_size=6)
+
+MESSAGES = st.one_of(
+    st.builds(Event, st.just(RUN), agent, count, count, vec(n), vec(THETA)),
+    st.builds(Relay, st.just(RUN), agent, count, vec(n), vec(THETA),
+              st.lists(st.booleans(), min_size=N - 1, max_size=N - 1)),
+    st.builds(Status, st.just(RUN), agent, st.sampled_from(STATUS_KINDS), data),
+    st.builds(Control, st.just(RUN), st.sampled_from(CONTROL_KINDS), data),
+)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(MESSAGES)
+def test_decode_inverts_encode_for_every_message_type(msg):
+    assert decode(encode(msg), EXPECT) == msg
+
+
+def _mutations(rng: np.random.Generator, good: list[bytes], k: int) -> list[bytes]:
+    """Random bytes, bit flips, truncations, splices and re-typed fields of valid payloads."""
+    out = []
+    for _ in range(k):
+        base = bytearray(good[rng.integers(len(good))])
+        how = rng.integers(6)
+        if how == 0:
+            out.append(rng.bytes(int(rng.integers(0, 200))))
+        elif how == 1:
+            for _ in range(int(rng.integers(1, 4))):
+                pos = int(rng.integers(len(base)))
+                base[pos] ^= 1 << int(rng.integers(8))
+            out.append(bytes(base))
+        elif how == 2:
+            out.append(bytes(base[:int(rng.integers(len(base)))]))
+        elif how == 3:
+            pos = int(rng.integers(len(base) + 1))
+            out.append(bytes(base[:pos]) + rng.bytes(int(rng.integers(1, 9))) + bytes(base[pos:]))
+        else:
+            body = msgpack.unpackb(bytes(base))
+            key = list(body)[int(rng.integers(len(body)))]
+            value = body[key]
+            if isinstance(value, list) and value and rng.integers(2):
+                value[int(rng.integers(len(value)))] = [float("nan"), float("inf"), "x"][int(rng.integers(3))]
+            else:
+                body[key] = [None, -1, 2**40, "x", [], {}, 1.5, float("nan"), True][int(rng.integers(9))]
+            if how == 5:
+                body[f"extra{int(rng.integers(3))}"] = 0
+            out.append(msgpack.packb(body))
+    return out
+
+
+def test_fuzzed_payloads_are_only_ever_rejected_by_reason(capsys):
+    rng = np.random.default_rng(2026)
+    good = [encode(Event(RUN, 4, 3, 17, [0.5, -0.25], [0.1] * THETA)),
+            encode(Relay(RUN, 2, 1, [0.5, -0.25], [0.0] * THETA, [True] * (N - 1))),
+            encode(Status(RUN, 3, "telemetry", {"x": [0.1, 0.2], "e": 0.01})),
+            encode(Control(RUN, "start", {"t0": 1.0, "scale": 1.0}))]
+    payloads = _mutations(rng, good, 12000)
+    box, accepted, accepted_events, plain = Inbox(EXPECT), 0, 0, {}
+    for payload in payloads:
+        # every payload as an event on a key of agent 3, 4 or 5, as a receiver sees it
+        if box.event(int(rng.integers(3, 6)), payload) is not None:
+            accepted_events += 1
+        try:
+            msg = decode(payload, EXPECT)
+        except RejectError as exc:
+            assert exc.reason in REASONS, exc.reason
+            plain[exc.reason] = plain.get(exc.reason, 0) + 1
+            continue
+        accepted += 1
+        # whatever got through is a well-formed message of its type
+        if isinstance(msg, (Event, Relay)):
+            vals = msg.x if isinstance(msg, Event) else msg.x0
+            assert len(vals) == n and all(math.isfinite(v) for v in vals + msg.theta)
+    assert sum(plain.values()) + accepted == len(payloads) >= 10000
+    assert sum(box.rejected.values()) + accepted_events == len(payloads)
+    assert set(box.rejected) == set(REASONS) - {"query"}, box.rejected  # every check is reached
+    with capsys.disabled():
+        print(f"\nfuzz: {len(payloads)} payloads; decode accepted {accepted} (mutations that left "
+              f"a valid message), rejected {dict(sorted(plain.items()))}; as events on agent keys "
+              f"accepted {accepted_events}, rejected {dict(sorted(box.rejected.items()))}")
