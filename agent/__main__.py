@@ -1,4 +1,4 @@
-"""``python -m agent SCENARIO --id I --run RUN [-m MODE] [-e EP] [-l EP] [-c FILE] [--cfg K:V]``."""
+"""``python -m agent SCENARIO --id I --run RUN [--credentials FILE] [-m MODE] [-e EP] [-l EP] [-c FILE] [--cfg K:V]``."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import sys
 import zenoh
 
 from agent.node import AgentNode, AgentOptions
-from agent.session import make_config
+from agent.session import make_config, security
 from protocol.errors import EtcnetError
+from protocol.flags import add_zenoh_flags
 from protocol.scenario import INITS, RULES, Scenario, load
 
 
@@ -38,11 +39,8 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
                    help="after the summary, wait this long for the supervisor's stop")
     p.add_argument("--supervisor-grace", type=float, default=5.0, metavar="SECONDS",
                    help="stop if the supervisor's liveliness token stays gone this long")
-    p.add_argument("-m", "--mode", choices=["peer", "client", "router"])
-    p.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT")
-    p.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT")
-    p.add_argument("-c", "--config", metavar="FILE")
-    p.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE")
+    p.add_argument("--credentials", metavar="FILE", help="'user:password' file of a secure router")
+    add_zenoh_flags(p)
     a = p.parse_args(argv)
     sc = load(a.scenario)
     sc = sc.with_rule(a.rule) if a.rule else sc
@@ -51,13 +49,14 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
         p.error(f"--id: expected 1..{sc.N}, found {a.id}")
     opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
                         a.supervisor_grace)
-    return make_config(a.mode, a.connect, a.listen, a.config, a.cfg), sc, opts
+    extra = security(a.credentials, a.tls_ca, a.tls_cert, a.tls_key)
+    return make_config(a.mode, a.connect, a.listen, a.config, a.cfg, extra), sc, opts
 
 
 if __name__ == "__main__":
     try:
         conf, sc, opts = parse(sys.argv[1:])
-    except (EtcnetError, ValueError) as exc:
+    except (EtcnetError, ValueError, OSError) as exc:
         print(f"etcnet agent: error: {exc}", file=sys.stderr)
         raise SystemExit(2)
     raise SystemExit(main(conf, sc, opts))

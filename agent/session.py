@@ -2,15 +2,28 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Sequence
+
 import zenoh
 
-from protocol.netconfig import settings
+from protocol.netconfig import client_credentials, parse_credentials, settings, tls
 
 
 def make_config(mode: str | None, connect: list[str], listen: list[str], config_file: str | None,
-                cfg: list[str]) -> zenoh.Config:
+                cfg: list[str], extra: Sequence[tuple[str, str]] = ()) -> zenoh.Config:
     """A client of the given router by default; ``-c`` file first, then the flags."""
     conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    for key, value in settings(mode or "client", connect, listen, cfg):
+    for key, value in settings(mode or "client", connect, listen, cfg, extra):
         conf.insert_json5(key, value)
     return conf
+
+
+def security(credentials: str | None, ca: str | None, cert: str | None,
+             key: str | None) -> list[tuple[str, str]]:
+    """Settings from ``--credentials FILE`` and the TLS files."""
+    pairs = tls(ca, cert, key)
+    if credentials:
+        user, password = parse_credentials(Path(credentials).read_text(), "--credentials")
+        pairs += client_credentials(user, password)
+    return pairs

@@ -13,7 +13,7 @@ LEASE_MS = 1000
 
 
 def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
-             cfg: Sequence[str] = ()) -> list[tuple[str, str]]:
+             cfg: Sequence[str] = (), extra: Sequence[tuple[str, str]] = ()) -> list[tuple[str, str]]:
     """``(key, json5 value)`` pairs for ``zenoh.Config.insert_json5``.
 
     Parameters
@@ -24,6 +24,8 @@ def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
         Endpoints such as ``tcp/127.0.0.1:7447``.
     cfg : sequence of str
         Extra ``KEY:VALUE`` entries (the ``--cfg`` flag), applied last.
+    extra : sequence of (str, str)
+        Pairs from the security options, applied before ``cfg``.
     """
     pairs = [("mode", json.dumps(mode)),
              ("scouting/multicast/enabled", "false"),
@@ -36,9 +38,75 @@ def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
         pairs.append(("connect/timeout_ms", "-1"))
     if listen:
         pairs.append(("listen/endpoints", json.dumps(list(listen))))
+    pairs += list(extra)
     for entry in cfg:
         key, sep, value = entry.partition(":")
         if not sep or not key:
             raise ValueError(f"--cfg: expected KEY:VALUE, found {entry!r}")
         pairs.append((key, value))
+    return pairs
+
+
+# what one session may do on another's keys: nothing that speaks for it
+SPEAKING = ["put", "delete", "reply", "declare_queryable", "liveliness_token"]
+SUPERVISOR_USER = "supervisor"
+
+
+def agent_user(agent: int) -> str:
+    return f"agent{agent}"
+
+
+def access_control(N: int) -> dict:
+    """The router's ACL: agent i speaks only on ``etcnet/*/agent/<i>/**``; only the supervisor
+    puts on the control key; the supervisor speaks for no agent.
+
+    Everything else is allowed (subscribing, querying): the credentials already keep
+    strangers out, and receivers decode every message strictly.
+    """
+    rules = [{"id": f"speak-as-{j}", "permission": "deny", "flows": ["ingress"],
+              "messages": SPEAKING, "key_exprs": [f"etcnet/*/agent/{j}/**"]} for j in range(1, N + 1)]
+    rules.append({"id": "control", "permission": "deny", "flows": ["ingress"],
+                  "messages": SPEAKING, "key_exprs": ["etcnet/*/control", "etcnet/*/supervisor/**"]})
+    subjects = [{"id": agent_user(i), "usernames": [agent_user(i)]} for i in range(1, N + 1)]
+    subjects.append({"id": SUPERVISOR_USER, "usernames": [SUPERVISOR_USER]})
+    policies = [{"id": f"policy-{agent_user(i)}", "subjects": [agent_user(i)],
+                 "rules": [f"speak-as-{j}" for j in range(1, N + 1) if j != i] + ["control"]}
+                for i in range(1, N + 1)]
+    policies.append({"id": "policy-supervisor", "subjects": [SUPERVISOR_USER],
+                     "rules": [f"speak-as-{j}" for j in range(1, N + 1)]})
+    return {"enabled": True, "default_permission": "allow", "rules": rules, "subjects": subjects,
+            "policies": policies}
+
+
+def router_security(dictionary_file: str, N: int) -> list[tuple[str, str]]:
+    """Settings of a router that authenticates every session and applies :func:`access_control`."""
+    return [("transport/auth/usrpwd/dictionary_file", json.dumps(dictionary_file)),
+            ("access_control", json.dumps(access_control(N)))]
+
+
+def parse_credentials(text: str, field: str) -> tuple[str, str]:
+    """``user:password`` on one line; ValueError names ``field`` otherwise."""
+    user, sep, password = text.strip().partition(":")
+    if not sep or not user or not password or "\n" in password:
+        raise ValueError(f"{field}: expected one line 'user:password'")
+    return user, password
+
+
+def client_credentials(user: str, password: str) -> list[tuple[str, str]]:
+    return [("transport/auth/usrpwd/user", json.dumps(user)),
+            ("transport/auth/usrpwd/password", json.dumps(password))]
+
+
+def tls(ca: str | None, cert: str | None, key: str | None) -> list[tuple[str, str]]:
+    """TLS files by path: the CA that signed the peer, and this side's certificate and key."""
+    pairs = []
+    if ca:
+        pairs.append(("transport/link/tls/root_ca_certificate", json.dumps(ca)))
+    if cert and key:
+        pairs += [("transport/link/tls/listen_certificate", json.dumps(cert)),
+                  ("transport/link/tls/listen_private_key", json.dumps(key)),
+                  ("transport/link/tls/connect_certificate", json.dumps(cert)),
+                  ("transport/link/tls/connect_private_key", json.dumps(key))]
+    elif cert or key:
+        raise ValueError("--tls-cert and --tls-key: expected both or neither")
     return pairs

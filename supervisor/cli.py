@@ -12,6 +12,7 @@ from typing import Sequence
 from protocol.design import check, format_report
 from supervisor.scenarios import PAPER, scenario_from_args
 from protocol.errors import EtcnetError, TheoryError
+from protocol.flags import add_zenoh_flags
 from protocol.scenario import INITS, RULES, load
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -73,18 +74,6 @@ def cmd_delay_proxy(args: argparse.Namespace) -> int:
     return proxy_main(args)
 
 
-def add_zenoh_flags(p: argparse.ArgumentParser) -> None:
-    """The standard zenoh-python connection flags."""
-    p.add_argument("-m", "--mode", choices=["peer", "client", "router"], help="zenoh session mode")
-    p.add_argument("-e", "--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to connect to, e.g. tcp/10.0.0.1:7447 (repeatable)")
-    p.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on (repeatable)")
-    p.add_argument("-c", "--config", metavar="FILE", help="zenoh JSON5 configuration file")
-    p.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
-                   help="zenoh configuration entry, e.g. 'transport/link/tx/lease:1000'")
-
-
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="etcnet", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -107,9 +96,10 @@ def parser() -> argparse.ArgumentParser:
     add_arguments(run)
     add_zenoh_flags(run)
     ro = sub.add_parser("router", help="a Zenoh router (a Python session in router mode)")
-    ro.add_argument("-l", "--listen", action="append", default=[], metavar="ENDPOINT")
-    ro.add_argument("-c", "--config", metavar="FILE")
-    ro.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE")
+    add_zenoh_flags(ro, mode=False, connect=False)
+    ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
+                    "credentials in DIR (made if missing, with --agents) and apply the ACL")
+    ro.add_argument("--agents", type=int, metavar="N", help="agents to make credentials for")
     dp = sub.add_parser("delay-proxy", help="a TCP proxy that delays every byte (tc netem stand-in)")
     from supervisor.delayproxy import add_arguments as proxy_arguments
 

@@ -5,18 +5,34 @@ from __future__ import annotations
 import argparse
 import signal
 import threading
+from pathlib import Path
 
 import zenoh
 
+from protocol.netconfig import router_security, tls
+from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import make_config
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
 
+def secrets_for(folder: Path, agents: int | None) -> Secrets:
+    """The credentials in ``folder``, made for ``agents`` agents if there are none yet."""
+    if agents is None:
+        return load_secrets(folder)
+    return make_secrets(folder, agents)
+
+
 def main(args: argparse.Namespace) -> int:
     """Route until SIGTERM or SIGINT; agents and supervisors connect with ``-e``."""
     listen = args.listen or [DEFAULT_LISTEN]
-    conf = make_config("router", [], listen, args.config, args.cfg)
+    extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
+    if args.secure:
+        found = secrets_for(Path(args.secure), args.agents)
+        extra += router_security(str(found.dictionary.resolve()), found.N)
+        print(f"etcnet router: {found.N} agent users and the supervisor's in {found.folder}; "
+              "access control on", flush=True)
+    conf = make_config("router", [], listen, args.config, args.cfg, extra)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())

@@ -14,6 +14,7 @@ import zenoh
 from protocol import keys
 from protocol.errors import ScenarioError
 from protocol.model import PREDICTOR_RULES
+from protocol.netconfig import SUPERVISOR_USER, agent_user, client_credentials, router_security, tls
 from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import INITS, RULES, Scenario
 from supervisor.clocks import measure
@@ -21,6 +22,7 @@ from supervisor.dashboard import Dashboard, View
 from supervisor.launcher import Launcher
 from supervisor.recorder import Recorder
 from supervisor.scenarios import scenario_from_args
+from supervisor.secrets import load_secrets, make_secrets, read_credentials
 from supervisor.session import free_port, make_config
 
 POLL_S = 0.002
@@ -42,6 +44,7 @@ class RunOptions:
     agent_flags: tuple[str, ...] = ()
     run_id: str = ""
     clock_tolerance: float | None = None
+    secrets_dir: Path | None = None
 
 
 @dataclass
@@ -119,6 +122,8 @@ class Supervisor:
             argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
                     "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
                     "--rule", self.sc.trigger.rule, "--init", self.sc.init, *self.opts.agent_flags]
+            if self.opts.secrets_dir is not None:
+                argv += ["--credentials", str(self.opts.secrets_dir / f"{agent_user(i)}.cred")]
             proc = self.launcher.spawn(i, argv)
             self.rec.log(f"agent {i}: pid {proc.pid}", echo=False)
 
@@ -256,9 +261,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
     p.add_argument("--grace", type=float, default=3.0, metavar="SECONDS")
     p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
+    p.add_argument("--secure", nargs="?", const="", metavar="DIR",
+                   help="user/password on every session and the router's access control; "
+                        "credentials in DIR (default: the run folder's secrets/)")
     p.add_argument("--clock-tolerance", type=float, metavar="SECONDS",
                    help="largest agent clock offset accepted at start (default: a tenth of a "
                         "step in wall time, h / (10 scale))")
+
+
+def _security(args: argparse.Namespace, out: Path, N: int,
+              embedded: bool) -> tuple[list[tuple[str, str]], Path | None]:
+    """Session settings for ``--secure`` and TLS, and the credentials folder if any."""
+    extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
+    if args.secure is None:
+        return extra, None
+    folder = Path(args.secure) if args.secure else out / "secrets"
+    if embedded:
+        found = make_secrets(folder, N)
+        return extra + router_security(str(found.dictionary.resolve()), N), found.folder.resolve()
+    found = load_secrets(folder)
+    return extra + client_credentials(*read_credentials(found.cred(SUPERVISOR_USER))), found.folder
 
 
 def main(args: argparse.Namespace) -> int:
@@ -279,9 +301,11 @@ def main(args: argparse.Namespace) -> int:
         listen = args.listen or [f"tcp/127.0.0.1:{free_port()}"]
         endpoint = listen[0].replace("0.0.0.0", "127.0.0.1")
         mode = args.mode or "router"
-    conf = make_config(mode, args.connect, listen, args.config, args.cfg)
+    extra, secrets_dir = _security(args, out, sc.N, embedded=not args.connect)
+    conf = make_config(mode, args.connect, listen, args.config, args.cfg, extra)
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
-                      endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance)
+                      endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
+                      secrets_dir=secrets_dir)
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
         sup = Supervisor(session, sc, opts)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import socket
 
+from typing import Sequence
+
 import zenoh
 
 from protocol.netconfig import settings
@@ -17,9 +19,9 @@ def free_port(host: str = "127.0.0.1") -> int:
 
 
 def make_config(mode: str, connect: list[str], listen: list[str], config_file: str | None,
-                cfg: list[str]) -> zenoh.Config:
+                cfg: list[str], extra: Sequence[tuple[str, str]] = ()) -> zenoh.Config:
     """``-c`` file first, then the defaults and the flags."""
     conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    for key, value in settings(mode, connect, listen, cfg):
+    for key, value in settings(mode, connect, listen, cfg, extra):
         conf.insert_json5(key, value)
     return conf
