@@ -223,14 +223,14 @@ class AgentNode:
             while (sample := sub.try_recv()) is not None:
                 self._take(j, sample.payload.to_bytes())
         for j, payload in self.refetch.poll():
-            self._take(j, payload)
+            self._take(j, payload, fetched=True)
         for j in self.sub_event:
             first = self.inbox.first_missing(j)
             if first is not None:
                 self.refetch.ask(j, first)
 
-    def _take(self, j: int, payload: bytes) -> None:
-        ev = self.inbox.event(j, payload)
+    def _take(self, j: int, payload: bytes, fetched: bool = False) -> None:
+        ev = self.inbox.event(j, payload, fetched)
         if ev is not None:
             self.core.receive(ev.record())
             self.recv_wall.append((ev.agent, ev.seq, time.time()))
@@ -263,7 +263,7 @@ class AgentNode:
                 "superseded": c.superseded, "overruns": clock.overruns if clock else 0,
                 "rejected": dict(self.inbox.rejected), "gaps": self.inbox.gaps,
                 "refetched": self.inbox.refetched, "unrecovered": self.inbox.unrecovered(),
-                "queries": self.refetch.queries, "supervisor_outages": self.watch.outages,
+                "queries": self.refetch.queries, "duplicates": self.inbox.duplicates, "supervisor_outages": self.watch.outages,
                 "supervisor_lost": self.supervisor_lost}
 
     def _telemetry(self) -> dict:

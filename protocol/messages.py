@@ -205,33 +205,50 @@ class Inbox:
         self.gaps = 0
         self.refetched = 0
         self.beyond = 0
+        self.duplicates = 0
+        self.fetched_ahead: dict[int, set[int]] = {}
         self.rejected: dict[str, int] = {}
 
-    def event(self, key_agent: int, payload: bytes) -> Event | None:
-        """A new record from ``key_agent``, or None (rejected and counted).
+    def event(self, key_agent: int, payload: bytes, fetched: bool = False) -> Event | None:
+        """A new record from ``key_agent``, or None (rejected and counted, or a duplicate).
 
-        A sequence number that jumps marks the ones skipped as missing (a gap); a missing
-        one that arrives later (refetched) is accepted once; any other old one is rejected.
+        ``fetched`` says it came from the sender's queryable, not the subscription. A
+        sequence number that jumps marks the ones skipped as missing (a gap); a missing one
+        that arrives later is accepted once; a fetched one beyond the last seen was lost by
+        the subscription too (a gap, refetched at once). A record seen both ways is a
+        duplicate, not an error; any other old one is rejected.
         """
         try:
             msg = decode(payload, _with_key(self.expect, key_agent), Event)
-            last = self.last_seq.get(msg.agent, -1)
-            missing = self.missing.setdefault(msg.agent, set())
-            if msg.seq <= last and msg.seq not in missing:
-                raise RejectError("seq_old", f"seq {msg.seq} after {last}")
         except RejectError as exc:
             self.count(exc.reason)
             return None
-        if msg.seq > last:
-            first = max(last + 1, msg.seq - MAX_GAP)
-            missing.update(range(first, msg.seq))
-            self.gaps += msg.seq - last - 1
+        a, seq = msg.agent, msg.seq
+        last = self.last_seq.get(a, -1)
+        missing = self.missing.setdefault(a, set())
+        ahead = self.fetched_ahead.setdefault(a, set())
+        if seq > last:
+            first = max(last + 1, seq - MAX_GAP)
+            missing.update(range(first, seq))
+            self.gaps += seq - last - 1 + fetched
+            self.refetched += fetched
             self.beyond += first - last - 1
-            self.last_seq[msg.agent] = msg.seq
-        else:
-            missing.discard(msg.seq)
-            self.refetched += 1
-        return msg
+            self.last_seq[a] = seq
+            if fetched:
+                ahead.add(seq)
+                if len(ahead) > MAX_GAP:
+                    ahead.discard(min(ahead))
+            return msg
+        if seq in missing:
+            missing.discard(seq)
+            self.refetched += fetched
+            return msg
+        if fetched or seq in ahead:
+            ahead.discard(seq)
+            self.duplicates += 1
+            return None
+        self.count("seq_old")
+        return None
 
     def first_missing(self, agent: int) -> int | None:
         """The oldest sequence number of ``agent`` known to be lost, if any."""

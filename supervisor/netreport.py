@@ -54,7 +54,8 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
         "overruns": per("overruns"), "max_lag_s": per("max_lag"),
         "agents_lost": sorted(p.lost), "steps_done": per("step"),
         "interrupted": p.interrupted, "final_step": int(x.shape[0] - 1) if x is not None else None,
-        "refused": p.refused, "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
+        "refused": p.refused, "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
+                                                 for a, b in p.outages], "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
         "gaps": per("gaps", 0), "refetched": per("refetched", 0),
         "unrecovered": per("unrecovered", 0), "refetch_queries": per("queries", 0),
     })
@@ -122,6 +123,9 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
                   f"{_fmt(net['final_step'])} of {sc.run.steps}."]
     if net["refused"]:
         lines += ["", f"**Start refused**: {net['refused']}."]
+    for o in net["router_outages"]:
+        lines += ["", f"**Router outage**: {_fmt(o['seconds'], '.2f')} s without a router; records "
+                  "published meanwhile were lost and refetched (see gaps and refetched below)."]
     if net["agents_lost"]:
         lines += ["", f"**Agents lost** (liveliness gone before their summary): {net['agents_lost']}."]
     lines += ["", "| agent | events | reference | min inter-event (s) | bytes sent | late | gaps | "

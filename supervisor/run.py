@@ -45,6 +45,8 @@ class RunOptions:
     run_id: str = ""
     clock_tolerance: float | None = None
     secrets_dir: Path | None = None
+    supervisor_grace: float = 5.0
+    client: bool = False
 
 
 @dataclass
@@ -60,6 +62,8 @@ class Progress:
     t0: float | None = None
     clocks: dict[int, dict] = field(default_factory=dict)
     refused: str | None = None
+    outages: list[list[float | None]] = field(default_factory=list)
+    away: set[int] = field(default_factory=set)
 
 
 class StartRefused(Exception):
@@ -72,6 +76,7 @@ class Supervisor:
     def __init__(self, session: zenoh.Session, sc: Scenario, opts: RunOptions) -> None:
         self.s, self.sc, self.opts = session, sc, opts
         self.run = opts.run_id
+        self.client = opts.client
         self.rec = Recorder(opts.out)
         self.launcher = Launcher(opts.out / "agents")
         self.p = Progress()
@@ -121,7 +126,8 @@ class Supervisor:
         for i in range(1, self.sc.N + 1):
             argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
                     "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
-                    "--rule", self.sc.trigger.rule, "--init", self.sc.init, *self.opts.agent_flags]
+                    "--rule", self.sc.trigger.rule, "--init", self.sc.init,
+                    "--supervisor-grace", str(self.opts.supervisor_grace), *self.opts.agent_flags]
             if self.opts.secrets_dir is not None:
                 argv += ["--credentials", str(self.opts.secrets_dir / f"{agent_user(i)}.cred")]
             proc = self.launcher.spawn(i, argv)
@@ -159,10 +165,13 @@ class Supervisor:
     def _monitor(self) -> None:
         T_wall = self.sc.run.T / self.opts.scale
         hard_end = self.p.t0 + T_wall + 10.0 + 2 * self.opts.grace
-        next_line = time.monotonic()
+        next_line = next_watch = time.monotonic()
         with Dashboard(self.view) as dash:
             while True:
                 self._drain()
+                if time.monotonic() >= next_watch:
+                    self._watch_router()
+                    next_watch += 0.05
                 expected = set(range(1, self.sc.N + 1)) - set(self.p.lost)
                 if expected <= set(self.p.summaries):
                     break
@@ -205,14 +214,19 @@ class Supervisor:
             agent = parsed[1]
             if sample.kind == zenoh.SampleKind.PUT:
                 self.p.joined.add(agent)
+                self.p.away.discard(agent)
                 self.view.alive.add(agent)
                 self.p.lost.pop(agent, None)
             else:
                 self.view.alive.discard(agent)
-                if agent not in self.p.summaries:
-                    self.p.lost[agent] = time.time()
-                    self.rec.log(f"AGENT LOST: agent {agent} liveliness gone at sim t = "
-                                 f"{self._sim_now():.2f} s")
+                if agent in self.p.summaries:
+                    continue
+                if self._router_down():
+                    self.p.away.add(agent)  # not lost: cut off with us, expected back
+                    continue
+                self.p.lost[agent] = time.time()
+                self.rec.log(f"AGENT LOST: agent {agent} liveliness gone at sim t = "
+                             f"{self._sim_now():.2f} s")
         while (sample := self.sub_status.try_recv()) is not None:
             self._on_status(sample)
         while (sample := self.sub_event.try_recv()) is not None:
@@ -241,6 +255,26 @@ class Supervisor:
             self.rec.log(f"agent {msg.agent}: summary at step {msg.data['step']}, "
                          f"{msg.data['events']} events", echo=False)
 
+    def _router_down(self) -> bool:
+        """A client of a router that has none connected: cut off from every agent."""
+        return bool(self.opts.endpoint) and self.client and not list(self.s.info.routers_zid())
+
+    def _watch_router(self) -> None:
+        if not self.client:
+            return
+        down, now = self._router_down(), time.time()
+        if down and (not self.p.outages or self.p.outages[-1][1] is not None):
+            self.p.outages.append([now, None])
+            self.rec.log(f"ROUTER LOST at sim t = {self._sim_now():.2f} s: waiting for it to come back")
+        elif not down and self.p.outages and self.p.outages[-1][1] is None:
+            self.p.outages[-1][1] = now
+            self.rec.log(f"router back after {now - self.p.outages[-1][0]:.2f} s")
+        elif not down and self.p.away and self.p.outages and now - self.p.outages[-1][1] > 3.0:
+            for agent in sorted(self.p.away):
+                self.p.lost[agent] = now
+                self.rec.log(f"AGENT LOST: agent {agent} did not come back after the router outage")
+            self.p.away.clear()
+
     def _sim_now(self) -> float:
         return 0.0 if self.p.t0 is None else (time.time() - self.p.t0) * self.opts.scale
 
@@ -261,6 +295,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
     p.add_argument("--grace", type=float, default=3.0, metavar="SECONDS")
     p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
+    p.add_argument("--supervisor-grace", type=float, default=5.0, metavar="SECONDS",
+                   help="agents stop if this supervisor's liveliness is gone this long")
     p.add_argument("--secure", nargs="?", const="", metavar="DIR",
                    help="user/password on every session and the router's access control; "
                         "credentials in DIR (default: the run folder's secrets/)")
@@ -305,7 +341,8 @@ def main(args: argparse.Namespace) -> int:
     conf = make_config(mode, args.connect, listen, args.config, args.cfg, extra)
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
                       endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
-                      secrets_dir=secrets_dir)
+                      secrets_dir=secrets_dir, supervisor_grace=args.supervisor_grace,
+                      client=mode == "client")
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
         sup = Supervisor(session, sc, opts)

@@ -61,9 +61,9 @@ def test_inbox_marks_gaps_and_accepts_each_missing_record_once():
     assert box.event(4, ev[0]) is not None
     assert box.event(4, ev[4]) is not None             # 1, 2, 3 lost on the way
     assert (box.gaps, box.first_missing(4), box.unrecovered()) == (3, 1, 3)
-    assert box.event(4, ev[2]).seq == 2                # refetched
+    assert box.event(4, ev[2], fetched=True).seq == 2  # refetched
     assert box.event(4, ev[2]) is None                 # but only once
-    assert box.event(4, ev[1]) is not None and box.event(4, ev[3]) is not None
+    assert box.event(4, ev[1], True) is not None and box.event(4, ev[3], True) is not None
     assert (box.refetched, box.unrecovered(), box.first_missing(4)) == (3, 0, None)
     assert box.rejected == {"seq_old": 1}
 
@@ -75,3 +75,17 @@ def test_a_forged_huge_sequence_number_costs_bounded_memory():
     box.event(4, encode(Event("r1", 4, 10**12, 1, [0.5, 0.1], [0.0] * 10)))
     assert len(box.missing[4]) == MAX_GAP
     assert box.unrecovered() == 10**12
+
+
+def test_inbox_fetched_records_count_as_refetched_and_duplicates_are_not_errors():
+    box = Inbox(EX)
+    ev = {seq: encode(Event("r1", 4, seq, 10 * seq, [0.5, 0.1], [0.0] * 10)) for seq in range(4)}
+    assert box.event(4, ev[0]) is not None
+    # the subscription lost 1 and 2 without a later record to show it: a query finds them
+    assert box.event(4, ev[1], fetched=True) is not None
+    assert box.event(4, ev[2], fetched=True) is not None
+    assert (box.gaps, box.refetched, box.unrecovered()) == (2, 2, 0)
+    assert box.event(4, ev[2]) is None                 # the subscription delivers it after all
+    assert box.event(4, ev[0], fetched=True) is None   # a query answers with what we have
+    assert box.duplicates == 2 and box.rejected == {}
+    assert box.event(4, ev[3]) is not None and box.gaps == 2

@@ -1,0 +1,98 @@
+"""Faults: the supervisor killed, the router killed and restarted, an agent killed and restarted."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.conftest import REPO, SCENARIOS, agent_pids, assert_gone, lines, wait_for
+
+pytestmark = pytest.mark.slow
+
+
+def _telemetry_past(out, step):
+    def check():
+        return any(json.loads(x)["step"] >= step for x in lines(out / "telemetry.jsonl")[-12:])
+    return check
+
+
+def _gone(pids) -> bool:
+    try:
+        assert_gone(pids)
+    except AssertionError:
+        return False
+    return True
+
+
+def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path):
+    out, grace = tmp_path / "run", 2.0
+    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
+                            "--scale", "1", "--out", str(out), "--supervisor-grace", str(grace)],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    try:
+        wait_for(_telemetry_past(out, 100), 60, "telemetry past step 100")
+        pids = list(agent_pids(out).values())
+        assert len(pids) == 6
+        sup.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        sup.wait(timeout=10)
+        wait_for(lambda: _gone(pids), grace + 2.0, f"every agent gone within {grace + 2:g} s")
+        took = time.monotonic() - killed
+    finally:
+        sup.kill()
+        for pid in agent_pids(out).values():
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert grace <= took + 0.2, f"agents stopped after {took:.2f} s, before the grace"
+    print(f"\nsupervisor SIGKILL: every agent gone after {took:.2f} s (grace {grace:g} s)")
+    logs = "".join(p.read_text() for p in (out / "agents").glob("*.log"))
+    assert len(list((out / "agents").glob("*.log"))) == 6
+    assert "Traceback" not in logs, logs[-2000:]
+
+
+def _router(port: int) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l",
+                             f"tcp/127.0.0.1:{port}"], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    # it prints its listening line once the session is open
+    assert "listening" in proc.stdout.readline()
+    return proc
+
+
+def test_router_killed_and_restarted_every_gap_refetched(tmp_path):
+    from supervisor.session import free_port
+
+    port, out = free_port(), tmp_path / "run"
+    routers = [_router(port)]
+    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
+                            "--scale", "1", "--out", str(out), "-e", f"tcp/127.0.0.1:{port}"],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    try:
+        # the paper's example fires most of its events between t = 12 s and t = 19 s
+        wait_for(_telemetry_past(out, 1250), 60, "telemetry past step 1250")
+        routers[0].send_signal(signal.SIGKILL)
+        routers[0].wait(timeout=10)
+        wait_for(lambda: "ROUTER LOST" in (out / "log.txt").read_text(), 5, "the outage in the log")
+        time.sleep(0.5)  # the outage itself: records published now are lost
+        routers.append(_router(port))
+        assert sup.wait(timeout=90) == 0
+    finally:
+        for p in [sup, *routers]:
+            p.kill()
+    s = json.loads((out / "summary.json").read_text())
+    assert len(s["router_outages"]) == 1 and s["router_outages"][0]["seconds"] > 0.4
+    assert s["agents_lost"] == [] and s["final_step"] == 2000
+    assert sum(s["gaps"]) > 0, "no record was published during the outage: the test saw nothing"
+    assert sum(s["unrecovered"]) == 0 and sum(s["refetched"]) == sum(s["gaps"])
+    assert s["consensus_error_final"] < 1e-2
+    report = (out / "report.md").read_text()
+    assert "Router outage" in report and f"sequence gaps seen by receivers {sum(s['gaps'])}" in report
+    print(f"\nrouter outage {s['router_outages'][0]['seconds']:.2f} s: gaps {sum(s['gaps'])}, "
+          f"refetched {sum(s['refetched'])}, late {sum(s['late_records'])}, final consensus error "
+          f"{s['consensus_error_final']:.3e} (reference {s['reference']['consensus_error_final']:.3e})")
