@@ -39,6 +39,9 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
                    help="after the summary, wait this long for the supervisor's stop")
     p.add_argument("--supervisor-grace", type=float, default=5.0, metavar="SECONDS",
                    help="stop if the supervisor's liveliness token stays gone this long")
+    p.add_argument("--checkpoint", metavar="DIR", help="write atomic checkpoints to DIR")
+    p.add_argument("--restore", action="store_true",
+                   help="resume from the checkpoint in --checkpoint DIR (after a crash)")
     p.add_argument("--credentials", metavar="FILE", help="'user:password' file of a secure router")
     add_zenoh_flags(p)
     a = p.parse_args(argv)
@@ -47,8 +50,10 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
     sc = sc.replace(init=a.init) if a.init else sc
     if not 1 <= a.id <= sc.N:
         p.error(f"--id: expected 1..{sc.N}, found {a.id}")
+    if a.restore and not a.checkpoint:
+        p.error("--restore: expected --checkpoint DIR too")
     opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
-                        a.supervisor_grace)
+                        a.supervisor_grace, a.checkpoint, a.restore)
     extra = security(a.credentials, a.tls_ca, a.tls_cert, a.tls_key)
     return make_config(a.mode, a.connect, a.listen, a.config, a.cfg, extra), sc, opts
 

@@ -8,11 +8,13 @@ import signal
 import socket
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import zenoh
 
+from agent import checkpoint
 from agent.clock import RealTimeClock
 from agent.refetch import Refetcher, SentLog, parse_from
 from agent.watch import Watch
@@ -25,6 +27,9 @@ from protocol.scenario import Scenario
 
 # waiting phases poll; many agents polling fast starve each other on two cores
 POLL_S = 0.005
+# steps between checkpoints (one is also written at every own event, before it is sent)
+CHECKPOINT_EVERY = 20
+MATCH_TIMEOUT_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -37,6 +42,8 @@ class AgentOptions:
     clock_offset: float = 0.0
     stop_grace: float = 10.0
     supervisor_grace: float = 5.0
+    checkpoint_dir: str | None = None
+    restore: bool = False
 
 
 class Stopped(Exception):
@@ -68,10 +75,15 @@ class AgentNode:
         self.sent_log = SentLog()
         self.refetch = Refetcher(session, self.run)
         self.clock: RealTimeClock | None = None
-        self.x_log = [self.core.x.copy()]
+        S = scenario.run.steps
+        self.x_log = np.zeros((S + 1, self.model.n))
+        self.x_log[0] = self.core.x
+        self.e_log = np.zeros(S + 1)
+        self.restarts: list[dict] = []
+        self._clock_before: dict = {}
+        self.t0 = self.scale = 0.0
         self.pub_wall: list[float] = []
         self.recv_wall: list[tuple[int, int, float]] = []
-        self.e_log = [0.0]
         self._declare()
 
     def _declare(self) -> None:
@@ -98,12 +110,16 @@ class AgentNode:
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, self._on_signal)
         try:
-            self._wait_control("handshake")
-            self._handshake()
-            self._initial_records()
-            self._status("ready", {"host": socket.gethostname(), "pid": os.getpid()})
-            start = self._wait_control("start")
-            self._realtime(float(start.data["t0"]), float(start.data["scale"]))
+            if self.opts.restore:
+                self._restore()
+            else:
+                self._wait_control("handshake")
+                self._handshake()
+                self._initial_records()
+                self._status("ready", {"host": socket.gethostname(), "pid": os.getpid()})
+                start = self._wait_control("start")
+                self.t0, self.scale = float(start.data["t0"]), float(start.data["scale"])
+            self._realtime(self.t0, self.scale)
         except Stopped:
             pass
         self._status("summary", self.summary())
@@ -197,7 +213,8 @@ class AgentNode:
 
     def _realtime(self, t0: float, scale: float) -> None:
         core, S = self.core, self.sc.run.steps
-        self.clock = clock = RealTimeClock(t0, self.sc.run.h, scale, self.opts.clock_offset)
+        self.clock = clock = RealTimeClock(t0, self.sc.run.h, scale, self.opts.clock_offset,
+                                           **self._clock_before)
         every = self.opts.telemetry_every
         # nothing in the loop makes reference cycles: a collector pause would only cost deadlines
         gc.collect()
@@ -211,11 +228,61 @@ class AgentNode:
             if rec is not None:
                 self._publish(rec)
             core.control()
-            self.x_log.append(core.x.copy())
-            self.e_log.append(core.error_norm)
+            self._log_step()
+            if self.opts.checkpoint_dir and (rec is not None or core.s % CHECKPOINT_EVERY == 0):
+                self._checkpoint()
             if core.s % every == 0:
                 self._status("telemetry", self._telemetry())
         gc.enable()
+
+    # ---- crash and rejoin -----------------------------------------------------------
+    def _checkpoint_path(self) -> Path:
+        return checkpoint.path_for(Path(self.opts.checkpoint_dir), self.id)
+
+    def _checkpoint(self) -> None:
+        clock = self.clock
+        checkpoint.save(self._checkpoint_path(), {
+            "agent": self.id, "run": self.run, "t0": self.t0, "scale": self.scale,
+            "core": self.core.state(), "inbox": self.inbox.state(),
+            "sent_log": list(self.sent_log.records), "sent": self.sent,
+            "x_log": self.x_log, "e_log": self.e_log, "restarts": self.restarts,
+            "pub_wall": self.pub_wall, "recv_wall": self.recv_wall,
+            "clock": {"overruns": clock.overruns, "max_lag": clock.max_lag,
+                      "overrun_steps": clock.overrun_steps}})
+
+    def _restore(self) -> None:
+        """Resume from the checkpoint: coast the plant over the time we were down, ask every
+        in-neighbour for what it sent meanwhile, announce ourselves with a fresh record."""
+        d = checkpoint.load(self._checkpoint_path(), self.id, self.run)
+        self.core = core = AgentCore.restore(self.model, self.id, d["core"])
+        self.inbox.restore(d["inbox"])
+        self.sent_log.records.extend(d["sent_log"])
+        self.sent, self.x_log, self.e_log = d["sent"], d["x_log"], d["e_log"]
+        self.restarts, self.pub_wall, self.recv_wall = d["restarts"], d["pub_wall"], d["recv_wall"]
+        self.t0, self.scale, self._clock_before = d["t0"], d["scale"], d["clock"]
+        h, S = self.sc.run.h, self.sc.run.steps
+        now = int((time.time() + self.opts.clock_offset - self.t0) * self.scale / h)
+        restored = core.s
+        while core.s < min(now, S):
+            core.coast(1)
+            self._log_step()
+        for j in self.sub_event:
+            self.refetch.ask(j, self.inbox.last_seq.get(j, -1) + 1)
+        self._wait_matching()
+        self._publish(core.fresh_record())
+        core.control()
+        self.restarts.append({"checkpoint_step": restored, "resumed_step": core.s,
+                              "wall": time.time()})
+
+    def _wait_matching(self) -> None:
+        # a fresh session: publish only once the router has told it who subscribes
+        deadline = time.monotonic() + MATCH_TIMEOUT_S
+        while not self.pub_event.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(POLL_S)
+
+    def _log_step(self) -> None:
+        self.x_log[self.core.s] = self.core.x
+        self.e_log[self.core.s] = self.core.error_norm
 
     # ---- helpers ---------------------------------------------------------------------
     def _drain_events(self) -> None:
@@ -274,7 +341,8 @@ class AgentNode:
         """Everything the report needs from this agent, full precision."""
         clock = self.clock
         return {**self._counters(), "event_steps": list(self.core.counters.event_steps),
-                "x": np.asarray(self.x_log).ravel().tolist(), "e": list(self.e_log),
+                "x": self.x_log[:self.core.s + 1].ravel().tolist(),
+                "e": self.e_log[:self.core.s + 1].tolist(), "restarts": self.restarts,
                 "sent": dict(self.sent), "max_lag": clock.max_lag if clock else 0.0,
                 "overrun_steps": clock.overrun_steps if clock else [],
                 "pub_wall": self.pub_wall, "recv_wall": self.recv_wall,

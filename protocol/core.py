@@ -16,6 +16,8 @@ from protocol.matrices import block_of
 from protocol.model import Model
 
 DEFAULT_HISTORY = 1024
+# rebuilt from the scenario on restore, not checkpointed
+_REBUILT = ("model", "phi_own", "phi_rec", "phi_theta", "weights", "in_nb")
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,18 +123,7 @@ class AgentCore:
     def advance(self) -> Record | None:
         """Phases 1-4 of boundary ``s + 1``: plant, propagate, apply due records, trigger."""
         m = self.model
-        x = m.Ad @ self.x + m.Bd @ self.u
-        if self.sigma > 0:
-            x = x + self.sigma * np.sqrt(self.h) * self.rng.standard_normal(self.n)
-        self.x = x
-        self.s += 1
-        self.own = self.phi_own @ self.own
-        for j in self.recv:
-            self.recv[j] = self.phi_rec[j] @ self.recv[j]
-        row = self.s % self.H
-        self.hist_x[row] = x
-        if self.phi_theta is not None:
-            self.hist_theta[row] = self.phi_theta @ self.hist_theta[(self.s - 1) % self.H]
+        x = self._plant_and_predictors()
         self._apply_due(self.s - self.delay)
         self.error_norm = float(np.linalg.norm(self.own[:self.n] - x))
         self.threshold = m.threshold(self.s)
@@ -157,7 +148,52 @@ class AgentCore:
         """Own predicted state ``xhat_i`` from the own last record."""
         return self.own[:self.n]
 
+    # ---- crash and rejoin ------------------------------------------------------
+    def state(self) -> dict:
+        """Everything needed to resume this core (the model is rebuilt from the scenario)."""
+        return {k: v for k, v in vars(self).items() if k not in _REBUILT}
+
+    @classmethod
+    def restore(cls, model: Model, agent_id: int, state: dict) -> "AgentCore":
+        """A core built for ``model`` and then set to a :meth:`state` of the same agent."""
+        core = cls(model, agent_id, history=state["H"])
+        if state["id"] != agent_id:
+            raise ValueError(f"checkpoint: expected agent {agent_id}, found agent {state['id']}")
+        vars(core).update(state)
+        return core
+
+    def coast(self, steps: int) -> None:
+        """``steps`` boundaries with the controller down: the plant runs open loop (u = 0),
+        the predictors keep running, no record is applied or sent."""
+        self.u = np.zeros_like(self.u)
+        for _ in range(steps):
+            self._plant_and_predictors()
+        self.error_norm = float(np.linalg.norm(self.own[:self.n] - self.x))
+        self.threshold = self.model.threshold(self.s)
+
+    def fresh_record(self) -> Record:
+        """An event now, whatever the trigger says (a restarted agent announces itself)."""
+        self.counters.events += 1
+        self.counters.event_steps.append(self.s)
+        return self._event()
+
     # ---- internals -------------------------------------------------------------
+    def _plant_and_predictors(self) -> np.ndarray:
+        m = self.model
+        x = m.Ad @ self.x + m.Bd @ self.u
+        if self.sigma > 0:
+            x = x + self.sigma * np.sqrt(self.h) * self.rng.standard_normal(self.n)
+        self.x = x
+        self.s += 1
+        self.own = self.phi_own @ self.own
+        for j in self.recv:
+            self.recv[j] = self.phi_rec[j] @ self.recv[j]
+        row = self.s % self.H
+        self.hist_x[row] = x
+        if self.phi_theta is not None:
+            self.hist_theta[row] = self.phi_theta @ self.hist_theta[(self.s - 1) % self.H]
+        return x
+
     def _event(self) -> Record:
         self.seq += 1
         theta = self.theta.copy()

@@ -31,3 +31,8 @@ def parse_agent_key(key: str) -> tuple[str, int, str] | None:
     """``(run, agent, topic)`` of an agent key, or None if it is not one."""
     m = _AGENT_KEY.match(str(key))
     return (m.group(1), int(m.group(2)), m.group(3)) if m else None
+
+
+def checkpoint_file(agent: int) -> str:
+    """File name of an agent's checkpoint in the run's checkpoint folder."""
+    return f"agent{agent}.ckpt"

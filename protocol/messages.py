@@ -250,6 +250,17 @@ class Inbox:
         self.count("seq_old")
         return None
 
+    _STATE = ("last_seq", "missing", "gaps", "refetched", "beyond", "duplicates", "fetched_ahead",
+              "rejected")
+
+    def state(self) -> dict:
+        """The counters and sequence bookkeeping, for a checkpoint."""
+        return {k: getattr(self, k) for k in self._STATE}
+
+    def restore(self, state: dict) -> None:
+        for k in self._STATE:
+            setattr(self, k, state[k])
+
     def first_missing(self, agent: int) -> int | None:
         """The oldest sequence number of ``agent`` known to be lost, if any."""
         missing = self.missing.get(agent)

@@ -37,12 +37,21 @@ class Launcher:
 
     def spawn(self, agent: int, argv: list[str]) -> AgentProcess:
         self.logs.mkdir(parents=True, exist_ok=True)
-        log = (self.logs / f"agent-{agent}.log").open("wb")
+        # append: a restarted agent keeps the log of the one that died
+        log = (self.logs / f"agent-{agent}.log").open("ab")
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         proc = subprocess.Popen([sys.executable, "-m", "agent", *argv], stdout=log, stderr=log,
                                 stdin=subprocess.DEVNULL, start_new_session=True, env=env)
         self.procs[agent] = AgentProcess(agent, proc, log)
         return self.procs[agent]
+
+    def respawn(self, agent: int, argv: list[str]) -> AgentProcess:
+        """Start ``agent`` again; whatever is left of its old process group goes first."""
+        old = self.procs[agent]
+        _signal_group(old.pid, signal.SIGKILL)
+        old.proc.wait()
+        old.log.close()
+        return self.spawn(agent, argv)
 
     def dead(self) -> dict[int, int]:
         """Agents whose process has exited, with their exit codes."""

@@ -54,12 +54,28 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
         "overruns": per("overruns"), "max_lag_s": per("max_lag"),
         "agents_lost": sorted(p.lost), "steps_done": per("step"),
         "interrupted": p.interrupted, "final_step": int(x.shape[0] - 1) if x is not None else None,
+        "restarts": _restarts(p),
         "refused": p.refused, "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
                                                  for a, b in p.outages], "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
         "gaps": per("gaps", 0), "refetched": per("refetched", 0),
         "unrecovered": per("unrecovered", 0), "refetch_queries": per("queries", 0),
     })
     return out, x, e, steps
+
+
+def _restarts(p: "Progress") -> list[dict]:
+    """What the supervisor saw of each restart, with what the restarted agent said of it."""
+    out = []
+    for r in p.restarts:
+        said = p.summaries.get(r["agent"], {}).get("restarts", [])
+        resumed = said[sum(1 for q in out if q["agent"] == r["agent"])] if said else {}
+        rel = {k: (r[k] - r["died"]) if r.get(k) is not None else None
+               for k in ("respawned", "back", "first_record")}
+        out.append({"agent": r["agent"], "died_sim": r["died_sim"], "restarted_after_s": rel["respawned"],
+                    "back_after_s": rel["back"], "first_record_after_s": rel["first_record"],
+                    "checkpoint_step": resumed.get("checkpoint_step"),
+                    "resumed_step": resumed.get("resumed_step")})
+    return out
 
 
 def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected: dict,
@@ -126,6 +142,14 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
     for o in net["router_outages"]:
         lines += ["", f"**Router outage**: {_fmt(o['seconds'], '.2f')} s without a router; records "
                   "published meanwhile were lost and refetched (see gaps and refetched below)."]
+    for r in net["restarts"]:
+        coast = (f"; it resumed from its checkpoint of step {r['checkpoint_step']} at step "
+                 f"{r['resumed_step']}, the plant coasting open loop in between"
+                 if r["resumed_step"] is not None else "")
+        lines += ["", f"**Restart**: agent {r['agent']} died at sim t = {r['died_sim']:.2f} s, was "
+                  f"started again {_fmt(r['restarted_after_s'], '.3f')} s later, back (liveliness) "
+                  f"after {_fmt(r['back_after_s'], '.3f')} s, first record after "
+                  f"{_fmt(r['first_record_after_s'], '.3f')} s{coast}."]
     if net["agents_lost"]:
         lines += ["", f"**Agents lost** (liveliness gone before their summary): {net['agents_lost']}."]
     lines += ["", "| agent | events | reference | min inter-event (s) | bytes sent | late | gaps | "

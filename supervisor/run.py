@@ -26,6 +26,7 @@ from supervisor.secrets import load_secrets, make_secrets, read_credentials
 from supervisor.session import free_port, make_config
 
 POLL_S = 0.002
+MAX_RESTARTS = 3
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,7 @@ class RunOptions:
     secrets_dir: Path | None = None
     supervisor_grace: float = 5.0
     client: bool = False
+    restart: bool = False
 
 
 @dataclass
@@ -63,6 +65,7 @@ class Progress:
     clocks: dict[int, dict] = field(default_factory=dict)
     refused: str | None = None
     outages: list[list[float | None]] = field(default_factory=list)
+    restarts: list[dict] = field(default_factory=list)
     away: set[int] = field(default_factory=set)
 
 
@@ -124,14 +127,47 @@ class Supervisor:
             self.rec.log(f"waiting for {self.sc.N} external agents of run {self.run}")
             return
         for i in range(1, self.sc.N + 1):
-            argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
-                    "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
-                    "--rule", self.sc.trigger.rule, "--init", self.sc.init,
-                    "--supervisor-grace", str(self.opts.supervisor_grace), *self.opts.agent_flags]
-            if self.opts.secrets_dir is not None:
-                argv += ["--credentials", str(self.opts.secrets_dir / f"{agent_user(i)}.cred")]
-            proc = self.launcher.spawn(i, argv)
+            proc = self.launcher.spawn(i, self._agent_argv(i))
             self.rec.log(f"agent {i}: pid {proc.pid}", echo=False)
+
+    def _agent_argv(self, i: int) -> list[str]:
+        argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
+                "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
+                "--rule", self.sc.trigger.rule, "--init", self.sc.init,
+                "--supervisor-grace", str(self.opts.supervisor_grace), *self.opts.agent_flags]
+        if self.opts.secrets_dir is not None:
+            argv += ["--credentials", str(self.opts.secrets_dir / f"{agent_user(i)}.cred")]
+        if self.opts.restart:
+            argv += ["--checkpoint", str(self._checkpoints())]
+        return argv
+
+    def _checkpoints(self) -> Path:
+        folder = (self.opts.out / "checkpoints").resolve()
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder
+
+    def _restart_dead(self) -> None:
+        """``--restart``: start a dead agent again from its checkpoint (at most 3 times)."""
+        for a in self.launcher.dead():
+            done = sum(1 for r in self.p.restarts if r["agent"] == a)
+            if a in self.p.summaries or done >= MAX_RESTARTS:
+                continue
+            now = time.time()
+            if not (self._checkpoints() / keys.checkpoint_file(a)).exists():
+                continue  # died before its first checkpoint: nothing to resume
+            proc = self.launcher.respawn(a, self._agent_argv(a) + ["--restore"])
+            died = self.p.lost.get(a, now)
+            self.p.restarts.append({"agent": a, "died": died, "died_sim": self._sim_at(died),
+                                    "respawned": now, "back": None, "first_record": None})
+            self.rec.log(f"AGENT RESTARTED: agent {a}, pid {proc.pid}, "
+                         f"{now - died:.3f} s after it died")
+            self.rec.log(f"agent {a}: pid {proc.pid}", echo=False)
+
+    def _pending_restart(self, agent: int | None = None) -> dict | None:
+        for r in self.p.restarts:
+            if r["back"] is None and agent in (None, r["agent"]):
+                return r
+        return None
 
     def _check_clocks(self) -> None:
         # t0 is a wall-clock instant: an agent whose clock is off runs its boundaries off
@@ -171,9 +207,11 @@ class Supervisor:
                 self._drain()
                 if time.monotonic() >= next_watch:
                     self._watch_router()
-                    next_watch += 0.05
+                    if self.opts.restart:
+                        self._restart_dead()
+                    next_watch += 0.02
                 expected = set(range(1, self.sc.N + 1)) - set(self.p.lost)
-                if expected <= set(self.p.summaries):
+                if expected <= set(self.p.summaries) and self._pending_restart() is None:
                     break
                 if time.time() > hard_end:
                     self.rec.log("horizon passed without every summary; stopping")
@@ -215,6 +253,11 @@ class Supervisor:
             if sample.kind == zenoh.SampleKind.PUT:
                 self.p.joined.add(agent)
                 self.p.away.discard(agent)
+                back = self._pending_restart(agent)
+                if back is not None:
+                    back["back"] = time.time()
+                    self.rec.log(f"agent {agent} back: recovered {back['back'] - back['died']:.3f} s "
+                                 "after it died")
                 self.view.alive.add(agent)
                 self.p.lost.pop(agent, None)
             else:
@@ -235,6 +278,9 @@ class Supervisor:
             if ev is not None:
                 if ev.step > 0:
                     self.p.events_seen.setdefault(ev.agent, []).append(ev.step)
+                for r in self.p.restarts:
+                    if r["agent"] == ev.agent and r["first_record"] is None:
+                        r["first_record"], r["first_record_step"] = time.time(), ev.step
                 self.rec.jsonl("events.jsonl", {"agent": ev.agent, "seq": ev.seq, "step": ev.step,
                                                 "t": ev.step * self.sc.run.h, "x": ev.x,
                                                 "wall": time.time()})
@@ -276,7 +322,10 @@ class Supervisor:
             self.p.away.clear()
 
     def _sim_now(self) -> float:
-        return 0.0 if self.p.t0 is None else (time.time() - self.p.t0) * self.opts.scale
+        return self._sim_at(time.time())
+
+    def _sim_at(self, wall: float) -> float:
+        return 0.0 if self.p.t0 is None else (wall - self.p.t0) * self.opts.scale
 
     def close(self) -> None:
         for obj in (self.token, self.live, self.sub_status, self.sub_event, self.pub_control):
@@ -295,6 +344,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
     p.add_argument("--grace", type=float, default=3.0, metavar="SECONDS")
     p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
+    p.add_argument("--restart", action="store_true",
+                   help="agents checkpoint; one that dies is started again from its checkpoint")
     p.add_argument("--supervisor-grace", type=float, default=5.0, metavar="SECONDS",
                    help="agents stop if this supervisor's liveliness is gone this long")
     p.add_argument("--secure", nargs="?", const="", metavar="DIR",
@@ -342,7 +393,7 @@ def main(args: argparse.Namespace) -> int:
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
                       endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
                       secrets_dir=secrets_dir, supervisor_grace=args.supervisor_grace,
-                      client=mode == "client")
+                      client=mode == "client", restart=args.restart)
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
         sup = Supervisor(session, sc, opts)

@@ -187,3 +187,23 @@ def test_zero_input_needs_no_handshake(paper):
     summary, _ = simulate(paper.with_rule("zero-input"))
     assert summary["handshake_messages"] == 0
     assert summary["consensus_error_final"] < 1e-2
+
+
+def test_restored_core_continues_exactly_and_coasts_open_loop(paper):
+    import pickle
+
+    me = _receiver(paper)
+    _run([me], 150)
+    back = AgentCore.restore(me.model, me.id, pickle.loads(pickle.dumps(me.state())))
+    _run([me, back], 100)
+    np.testing.assert_array_equal(back.x, me.x)
+    np.testing.assert_array_equal(back.theta, me.theta)
+    assert back.counters.event_steps == me.counters.event_steps
+    x, s, seq = back.x.copy(), back.s, back.seq
+    back.coast(40)
+    np.testing.assert_allclose(back.x, np.linalg.matrix_power(back.model.Ad, 40) @ x, rtol=1e-12)
+    assert back.s == s + 40 and back.seq == seq
+    rec = back.fresh_record()
+    assert (rec.seq, rec.step) == (seq + 1, s + 40) and back.error_norm >= 0
+    with pytest.raises(ValueError, match="expected agent 2"):
+        AgentCore.restore(me.model, 2, me.state())

@@ -96,3 +96,33 @@ def test_router_killed_and_restarted_every_gap_refetched(tmp_path):
     print(f"\nrouter outage {s['router_outages'][0]['seconds']:.2f} s: gaps {sum(s['gaps'])}, "
           f"refetched {sum(s['refetched'])}, late {sum(s['late_records'])}, final consensus error "
           f"{s['consensus_error_final']:.3e} (reference {s['reference']['consensus_error_final']:.3e})")
+
+
+def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path):
+    out = tmp_path / "run"
+    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
+                            "--scale", "1", "--out", str(out), "--restart"],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    try:
+        wait_for(_telemetry_past(out, 1250), 60, "telemetry past step 1250")
+        victim = agent_pids(out)[5]
+        os.kill(victim, signal.SIGKILL)
+        wait_for(lambda: "agent 5 back" in (out / "log.txt").read_text(), 2.0,
+                 "agent 5 back within 2 s", poll=0.005)
+        assert sup.wait(timeout=90) == 0
+    finally:
+        sup.kill()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["final_step"] == 2000 and s["agents_lost"] == []
+    (r,) = s["restarts"]
+    assert r["agent"] == 5 and r["back_after_s"] < 2.0 and r["first_record_after_s"] < 2.0
+    assert r["checkpoint_step"] <= r["resumed_step"]
+    assert s["consensus_error_final"] < 1e-2
+    # the others' records: none lost, not even those sent to agent 5 while it was down
+    assert sum(s["unrecovered"]) == 0
+    assert all(s["steps_done"][i] == 2000 for i in range(6))
+    assert "**Restart**: agent 5" in (out / "report.md").read_text()
+    print(f"\nrestart: agent 5 back after {r['back_after_s']:.3f} s, first record after "
+          f"{r['first_record_after_s']:.3f} s; checkpoint step {r['checkpoint_step']}, resumed "
+          f"at {r['resumed_step']}; final consensus error {s['consensus_error_final']:.3e} "
+          f"(reference {s['reference']['consensus_error_final']:.3e})")
