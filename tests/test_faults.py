@@ -28,7 +28,7 @@ def _gone(pids) -> bool:
     return True
 
 
-def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path):
+def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path, capsys):
     out, grace = tmp_path / "run", 2.0
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
                             "--scale", "1", "--out", str(out), "--supervisor-grace", str(grace)],
@@ -50,7 +50,8 @@ def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path):
             except ProcessLookupError:
                 pass
     assert grace <= took + 0.2, f"agents stopped after {took:.2f} s, before the grace"
-    print(f"\nsupervisor SIGKILL: every agent gone after {took:.2f} s (grace {grace:g} s)")
+    with capsys.disabled():
+        print(f"\nsupervisor SIGKILL: every agent gone after {took:.2f} s (grace {grace:g} s)")
     logs = "".join(p.read_text() for p in (out / "agents").glob("*.log"))
     assert len(list((out / "agents").glob("*.log"))) == 6
     assert "Traceback" not in logs, logs[-2000:]
@@ -65,7 +66,7 @@ def _router(port: int) -> subprocess.Popen:
     return proc
 
 
-def test_router_killed_and_restarted_every_gap_refetched(tmp_path):
+def test_router_killed_and_restarted_every_gap_refetched(tmp_path, capsys):
     from supervisor.session import free_port
 
     port, out = free_port(), tmp_path / "run"
@@ -93,12 +94,13 @@ def test_router_killed_and_restarted_every_gap_refetched(tmp_path):
     assert s["consensus_error_final"] < 1e-2
     report = (out / "report.md").read_text()
     assert "Router outage" in report and f"sequence gaps seen by receivers {sum(s['gaps'])}" in report
-    print(f"\nrouter outage {s['router_outages'][0]['seconds']:.2f} s: gaps {sum(s['gaps'])}, "
-          f"refetched {sum(s['refetched'])}, late {sum(s['late_records'])}, final consensus error "
-          f"{s['consensus_error_final']:.3e} (reference {s['reference']['consensus_error_final']:.3e})")
+    with capsys.disabled():
+        print(f"\nrouter outage {s['router_outages'][0]['seconds']:.2f} s: gaps {sum(s['gaps'])}, "
+              f"refetched {sum(s['refetched'])}, late {sum(s['late_records'])}, final consensus error "
+              f"{s['consensus_error_final']:.3e} (reference {s['reference']['consensus_error_final']:.3e})")
 
 
-def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path):
+def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path, capsys):
     out = tmp_path / "run"
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
                             "--scale", "1", "--out", str(out), "--restart"],
@@ -122,7 +124,8 @@ def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path):
     assert sum(s["unrecovered"]) == 0
     assert all(s["steps_done"][i] == 2000 for i in range(6))
     assert "**Restart**: agent 5" in (out / "report.md").read_text()
-    print(f"\nrestart: agent 5 back after {r['back_after_s']:.3f} s, first record after "
-          f"{r['first_record_after_s']:.3f} s; checkpoint step {r['checkpoint_step']}, resumed "
-          f"at {r['resumed_step']}; final consensus error {s['consensus_error_final']:.3e} "
-          f"(reference {s['reference']['consensus_error_final']:.3e})")
+    with capsys.disabled():
+        print(f"\nrestart: agent 5 back after {r['back_after_s']:.3f} s, first record after "
+              f"{r['first_record_after_s']:.3f} s; checkpoint step {r['checkpoint_step']}, resumed "
+              f"at {r['resumed_step']}; final consensus error {s['consensus_error_final']:.3e} "
+              f"(reference {s['reference']['consensus_error_final']:.3e})")
