@@ -35,9 +35,13 @@ def one(name: str, delay_ms: float, loss: float, scale: float, out: Path) -> dic
     finally:
         bed.close()
     s = json.loads((out / run / "summary.json").read_text())
-    for heavy in ("agent_summaries.jsonl", "telemetry.jsonl", "agents"):
-        path = out / run / heavy
-        shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+    # keep what the README points at: the report, its numbers, the log, the consensus figure
+    keep = {"report.md", "summary.json", "log.txt", "consensus.png"}
+    for path in (out / run).iterdir():
+        if path.name not in keep:
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
+    (out / f"{run}.log").unlink(missing_ok=True)
+    drop_missing_figures(out / run / "report.md")
     return {"condition": name, "exit": [code, *agents], "events": s["events_total"],
             "events_per_agent": s["events"], "reference": s["reference"]["events_total"],
             "err": s["consensus_error_final"], "err_ref": s["reference"]["consensus_error_final"],
@@ -45,6 +49,12 @@ def one(name: str, delay_ms: float, loss: float, scale: float, out: Path) -> dic
             "unrecovered": sum(s["unrecovered"]), "overruns": sum(s["overruns"]),
             "settle": s.get("settle_time"), "settle_ref": s.get("settle_time_reference"),
             "rtt_ms": min(c["rtt"] for c in s["clocks"].values()) * 1e3, "folder": run}
+
+
+def drop_missing_figures(report: Path) -> None:
+    lines = report.read_text().splitlines()
+    kept = [x for x in lines if not (x.startswith("![") and not (report.parent / x.split("(")[-1].rstrip(")")).exists())]
+    report.write_text("\n".join(kept) + "\n")
 
 
 def table(rows: list[dict]) -> str:
