@@ -57,7 +57,7 @@ def cmd_agent(args: argparse.Namespace, rest: Sequence[str]) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from supervisor.run import main as run_main
+    from supervisor.runcmd import main as run_main
 
     return run_main(args)
 
@@ -91,7 +91,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--scenario", help="default: scenarios/paper.toml")
     sub.add_parser("agent", help="one agent process (same as python -m agent)", add_help=False)
     run = sub.add_parser("run", help="run N agent processes over Zenoh and report")
-    from supervisor.run import add_arguments
+    from supervisor.runcmd import add_arguments
 
     add_arguments(run)
     add_zenoh_flags(run)

@@ -121,7 +121,7 @@ def test_refetched_older_record_still_resets_its_stamp(paper):
     keeps the predictor of that sender, the older one still owes thetahat its reset."""
     rng = np.random.default_rng(3)
     both = _receiver(paper)
-    size, n = both.model.theta_size, 2
+    size = both.model.theta_size
     older, newer = _fake(5, 1, 20, rng, size), _fake(5, 2, 25, rng, size)
     refetch, lost = copy.deepcopy(both), copy.deepcopy(both)
     _run([both, refetch, lost], 30)

@@ -10,7 +10,7 @@ import subprocess
 
 import pytest
 
-from tests.conftest import SCENARIOS, assert_gone
+from tests.conftest import assert_gone
 from tests.netns import Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]

@@ -1,0 +1,98 @@
+"""What the supervisor does about faults: router outages and restarts of dead agents."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+import zenoh
+
+from protocol import keys
+from supervisor.launcher import Launcher
+from supervisor.recorder import Recorder
+
+if TYPE_CHECKING:
+    from supervisor.run import Progress
+
+MAX_RESTARTS = 3
+# agents cut off with the router that are not back this long after it are lost
+COME_BACK_S = 3.0
+
+
+class RouterWatch:
+    """Outages of the router this supervisor is a client of (none when it is the router)."""
+
+    def __init__(self, session: zenoh.Session, client: bool, p: "Progress", rec: Recorder,
+                 sim_at: Callable[[float], float]) -> None:
+        self.s, self.client, self.p, self.rec, self.sim_at = session, client, p, rec, sim_at
+
+    def down(self) -> bool:
+        """A client of a router that has none connected: cut off from every agent."""
+        return self.client and not list(self.s.info.routers_zid())
+
+    def poll(self) -> None:
+        """Open or close an outage; agents not back in time after one are lost."""
+        if not self.client:
+            return
+        down, now, out = self.down(), time.time(), self.p.outages
+        if down and (not out or out[-1][1] is not None):
+            out.append([now, None])
+            self.rec.log(f"ROUTER LOST at sim t = {self.sim_at(now):.2f} s: waiting for it to come back")
+        elif not down and out and out[-1][1] is None:
+            out[-1][1] = now
+            self.rec.log(f"router back after {now - out[-1][0]:.2f} s")
+        elif not down and self.p.away and out and now - out[-1][1] > COME_BACK_S:
+            for agent in sorted(self.p.away):
+                self.p.lost[agent] = now
+                self.rec.log(f"AGENT LOST: agent {agent} did not come back after the router outage")
+            self.p.away.clear()
+
+
+class Restarter:
+    """``--restart``: a dead agent is started again from its checkpoint, at most 3 times.
+
+    Parameters
+    ----------
+    argv_for : callable
+        The agent's command line (without ``--restore``) for an agent id.
+    """
+
+    def __init__(self, launcher: Launcher, p: "Progress", rec: Recorder, folder: Path,
+                 argv_for: Callable[[int], list[str]], sim_at: Callable[[float], float]) -> None:
+        self.launcher, self.p, self.rec, self.folder = launcher, p, rec, folder
+        self.argv_for, self.sim_at = argv_for, sim_at
+
+    def poll(self) -> None:
+        for a in self.launcher.dead():
+            done = sum(1 for r in self.p.restarts if r["agent"] == a)
+            if a in self.p.summaries or done >= MAX_RESTARTS:
+                continue
+            if not (self.folder / keys.checkpoint_file(a)).exists():
+                continue  # died before its first checkpoint: nothing to resume
+            now = time.time()
+            proc = self.launcher.respawn(a, self.argv_for(a) + ["--restore"])
+            died = self.p.lost.get(a, now)
+            self.p.restarts.append({"agent": a, "died": died, "died_sim": self.sim_at(died),
+                                    "respawned": now, "back": None, "first_record": None})
+            self.rec.log(f"AGENT RESTARTED: agent {a}, pid {proc.pid}, {now - died:.3f} s after it died")
+            self.rec.log(f"agent {a}: pid {proc.pid}", echo=False)
+
+    def pending(self, agent: int | None = None) -> dict | None:
+        """The restart of ``agent`` (any agent if None) whose agent is not back yet."""
+        for r in self.p.restarts:
+            if r["back"] is None and agent in (None, r["agent"]):
+                return r
+        return None
+
+    def on_back(self, agent: int) -> None:
+        """Its liveliness token is back."""
+        r = self.pending(agent)
+        if r is not None:
+            r["back"] = time.time()
+            self.rec.log(f"agent {agent} back: recovered {r['back'] - r['died']:.3f} s after it died")
+
+    def on_record(self, agent: int, step: int) -> None:
+        for r in self.p.restarts:
+            if r["agent"] == agent and r["first_record"] is None:
+                r["first_record"], r["first_record_step"] = time.time(), step

@@ -1,0 +1,96 @@
+"""``etcnet run`` on the command line: arguments, security settings, the session, the run."""
+
+from __future__ import annotations
+
+import argparse
+import secrets
+import sys
+import time
+from pathlib import Path
+
+import zenoh
+
+from protocol.errors import ScenarioError
+from protocol.netconfig import SUPERVISOR_USER, client_credentials, router_security, tls
+from protocol.scenario import INITS, RULES
+from supervisor.run import RunOptions, Supervisor
+from supervisor.scenarios import scenario_from_args
+from supervisor.secrets import load_secrets, make_secrets, read_credentials
+from supervisor.session import free_port, make_config
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", help="default: scenarios/paper.toml")
+    p.add_argument("--rule", choices=RULES)
+    p.add_argument("--init", choices=INITS)
+    p.add_argument("--out", help="run folder (default runs/<time>-<scenario>-<rule>)")
+    p.add_argument("--scale", type=float, help="sim seconds per wall second (default: run.scale)")
+    p.add_argument("--external", action="store_true", help="wait for N agents started elsewhere")
+    p.add_argument("--run-id", help="run id (default: random); external agents need it")
+    p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
+    p.add_argument("--grace", type=float, default=3.0, metavar="SECONDS")
+    p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
+    p.add_argument("--restart", action="store_true",
+                   help="agents checkpoint; one that dies is started again from its checkpoint")
+    p.add_argument("--supervisor-grace", type=float, default=5.0, metavar="SECONDS",
+                   help="agents stop if this supervisor's liveliness is gone this long")
+    p.add_argument("--secure", nargs="?", const="", metavar="DIR",
+                   help="user/password on every session and the router's access control; "
+                        "credentials in DIR (default: the run folder's secrets/)")
+    p.add_argument("--clock-tolerance", type=float, metavar="SECONDS",
+                   help="largest agent clock offset accepted at start (default: a tenth of a "
+                        "step in wall time, h / (10 scale))")
+
+
+def _security(args: argparse.Namespace, out: Path, N: int,
+              embedded: bool) -> tuple[list[tuple[str, str]], Path | None]:
+    """Session settings for ``--secure`` and TLS, and the credentials folder if any."""
+    extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
+    if args.secure is None:
+        return extra, None
+    folder = Path(args.secure) if args.secure else out / "secrets"
+    if embedded:
+        found = make_secrets(folder, N)
+        return extra + router_security(str(found.dictionary.resolve()), N), found.folder.resolve()
+    found = load_secrets(folder)
+    return extra + client_credentials(*read_credentials(found.cred(SUPERVISOR_USER))), found.folder
+
+
+def main(args: argparse.Namespace) -> int:
+    from supervisor.scenarios import PAPER
+
+    path = args.scenario or str(PAPER)
+    sc = scenario_from_args(path, args.rule, args.init, args.force)
+    if sc.run.delay < 1:
+        raise ScenarioError("run.delay", "an integer >= 1 for a network run (no network delivers "
+                            "within the step that sent)", str(sc.run.delay))
+    scale = args.scale or sc.run.scale
+    run_id = args.run_id or secrets.token_hex(4)
+    out = Path(args.out) if args.out else Path("runs") / (
+        time.strftime("%Y%m%d-%H%M%S") + f"-{sc.name}-{sc.trigger.rule}-{run_id}")
+    if args.connect:
+        mode, endpoint, listen = args.mode or "client", args.connect[0], args.listen
+    else:
+        listen = args.listen or [f"tcp/127.0.0.1:{free_port()}"]
+        endpoint = listen[0].replace("0.0.0.0", "127.0.0.1")
+        mode = args.mode or "router"
+    extra, secrets_dir = _security(args, out, sc.N, embedded=not args.connect)
+    conf = make_config(mode, args.connect, listen, args.config, args.cfg, extra)
+    opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
+                      endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
+                      secrets_dir=secrets_dir, supervisor_grace=args.supervisor_grace,
+                      client=mode == "client", restart=args.restart)
+    zenoh.init_log_from_env_or("error")
+    with zenoh.open(conf) as session:
+        sup = Supervisor(session, sc, opts)
+        sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale {scale:g}, "
+                    f"{mode} session on {endpoint}; folder {out}")
+        try:
+            summary = sup.execute()
+        finally:
+            sup.close()
+    print(f"wrote {out / 'report.md'}")
+    if summary.get("refused"):
+        print(f"etcnet: start refused: {summary['refused']}", file=sys.stderr)
+        return 3
+    return 130 if summary.get("interrupted") else 0
