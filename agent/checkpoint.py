@@ -4,12 +4,17 @@ A checkpoint is written to a temporary file in the same folder and renamed over 
 one, so a reader (the restarted agent) finds the previous or the new one, never a torn
 file. It is a pickle: it is read back only by the agent that wrote it, from its own run
 folder, never from the network.
+
+The file write costs the real-time loop about a millisecond when six agents share two
+cores, so the periodic checkpoints are written by a thread; the one taken before a record
+is sent is written at once, since a restarted agent must never reuse a sequence number.
 """
 
 from __future__ import annotations
 
 import os
 import pickle
+import threading
 from pathlib import Path
 
 from protocol import keys
@@ -21,13 +26,6 @@ def path_for(folder: Path, agent: int) -> Path:
     return folder / keys.checkpoint_file(agent)
 
 
-def save(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        pickle.dump({"format": FORMAT, **data}, f, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)
-
-
 def load(path: Path, agent: int, run: str) -> dict:
     """The checkpoint of ``agent`` in ``run``; ValueError names what does not match."""
     with open(path, "rb") as f:
@@ -36,3 +34,53 @@ def load(path: Path, agent: int, run: str) -> dict:
         if data.get(key) != want:
             raise ValueError(f"checkpoint {path}: {key}: expected {want!r}, found {data.get(key)!r}")
     return data
+
+
+class Writer:
+    """Writes checkpoints of one agent to ``path``, newest wins, never an older over a newer."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.version = 0
+        self.written = 0
+        self.lock = threading.Lock()
+        self.cv = threading.Condition()
+        self.pending: tuple[int, bytes] | None = None
+        self.thread = threading.Thread(target=self._run, name="checkpoint", daemon=True)
+        self.thread.start()
+
+    def submit(self, data: dict, now: bool) -> None:
+        """Checkpoint ``data``: written before returning if ``now``, else by the thread."""
+        self.version += 1
+        blob = pickle.dumps({"format": FORMAT, **data}, protocol=pickle.HIGHEST_PROTOCOL)
+        if now:
+            self._write(self.version, blob)
+            return
+        with self.cv:
+            self.pending = (self.version, blob)
+            self.cv.notify()
+
+    def flush(self) -> None:
+        """Write what is still queued (at exit)."""
+        with self.cv:
+            job, self.pending = self.pending, None
+        if job is not None:
+            self._write(*job)
+
+    def _run(self) -> None:
+        while True:
+            with self.cv:
+                while self.pending is None:
+                    self.cv.wait()
+                job, self.pending = self.pending, None
+            self._write(*job)
+
+    def _write(self, version: int, blob: bytes) -> None:
+        with self.lock:
+            if version <= self.written:
+                return
+            tmp = self.path.with_suffix(f".tmp{os.getpid()}")
+            with open(tmp, "wb") as f:
+                f.write(blob)
+            os.replace(tmp, self.path)
+            self.written = version

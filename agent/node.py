@@ -80,7 +80,10 @@ class AgentNode:
         self.x_log[0] = self.core.x
         self.e_log = np.zeros(S + 1)
         self.restarts: list[dict] = []
-        self._clock_before: dict = {}
+        self._clock_before: dict = {"overruns": 0, "max_lag": 0.0, "overrun_steps": []}
+        self.ckpt_s: list[float] = []
+        self.ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
+            checkpoint.path_for(Path(opts.checkpoint_dir), self.id))
         self.t0 = self.scale = 0.0
         self.pub_wall: list[float] = []
         self.recv_wall: list[tuple[int, int, float]] = []
@@ -122,6 +125,8 @@ class AgentNode:
             self._realtime(self.t0, self.scale)
         except Stopped:
             pass
+        if self.ckpt is not None:
+            self.ckpt.flush()
         self._status("summary", self.summary())
         if not self.stopping:
             try:
@@ -229,37 +234,37 @@ class AgentNode:
                 self._publish(rec)
             core.control()
             self._log_step()
-            if self.opts.checkpoint_dir and (rec is not None or core.s % CHECKPOINT_EVERY == 0):
-                self._checkpoint()
+            if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
+                self._checkpoint(now=False)
             if core.s % every == 0:
                 self._status("telemetry", self._telemetry())
         gc.enable()
 
     # ---- crash and rejoin -----------------------------------------------------------
-    def _checkpoint_path(self) -> Path:
-        return checkpoint.path_for(Path(self.opts.checkpoint_dir), self.id)
-
-    def _checkpoint(self) -> None:
-        clock = self.clock
-        checkpoint.save(self._checkpoint_path(), {
+    def _checkpoint(self, now: bool) -> None:
+        clock, began = self.clock, time.perf_counter()
+        self.ckpt.submit({
             "agent": self.id, "run": self.run, "t0": self.t0, "scale": self.scale,
             "core": self.core.state(), "inbox": self.inbox.state(),
             "sent_log": list(self.sent_log.records), "sent": self.sent,
             "x_log": self.x_log, "e_log": self.e_log, "restarts": self.restarts,
             "pub_wall": self.pub_wall, "recv_wall": self.recv_wall,
-            "clock": {"overruns": clock.overruns, "max_lag": clock.max_lag,
-                      "overrun_steps": clock.overrun_steps}})
+            "clock": self._clock_before if clock is None else {
+                "overruns": clock.overruns, "max_lag": clock.max_lag,
+                "overrun_steps": clock.overrun_steps}}, now)
+        self.ckpt_s.append(time.perf_counter() - began)
 
     def _restore(self) -> None:
         """Resume from the checkpoint: coast the plant over the time we were down, ask every
         in-neighbour for what it sent meanwhile, announce ourselves with a fresh record."""
-        d = checkpoint.load(self._checkpoint_path(), self.id, self.run)
+        d = checkpoint.load(self.ckpt.path, self.id, self.run)
         self.core = core = AgentCore.restore(self.model, self.id, d["core"])
         self.inbox.restore(d["inbox"])
         self.sent_log.records.extend(d["sent_log"])
         self.sent, self.x_log, self.e_log = d["sent"], d["x_log"], d["e_log"]
         self.restarts, self.pub_wall, self.recv_wall = d["restarts"], d["pub_wall"], d["recv_wall"]
         self.t0, self.scale, self._clock_before = d["t0"], d["scale"], d["clock"]
+        self._log_step()
         h, S = self.sc.run.h, self.sc.run.steps
         now = int((time.time() + self.opts.clock_offset - self.t0) * self.scale / h)
         restored = core.s
@@ -315,9 +320,12 @@ class AgentNode:
 
     def _publish(self, rec) -> None:
         payload = encode(Event.of(self.run, rec))
+        self.sent_log.add(rec.seq, payload)
+        if self.ckpt is not None and self.t0:
+            # on disk before it is sent: a restarted agent must never reuse its sequence number
+            self._checkpoint(now=True)
         self.pub_event.put(payload)
         self.pub_wall.append(time.time())
-        self.sent_log.add(rec.seq, payload)
         self.sent["events"] += 1
         self.sent["event_bytes"] += len(payload)
 
@@ -343,6 +351,7 @@ class AgentNode:
         return {**self._counters(), "event_steps": list(self.core.counters.event_steps),
                 "x": self.x_log[:self.core.s + 1].ravel().tolist(),
                 "e": self.e_log[:self.core.s + 1].tolist(), "restarts": self.restarts,
+                "checkpoint_s": self.ckpt_s,
                 "sent": dict(self.sent), "max_lag": clock.max_lag if clock else 0.0,
                 "overrun_steps": clock.overrun_steps if clock else [],
                 "pub_wall": self.pub_wall, "recv_wall": self.recv_wall,

@@ -64,6 +64,9 @@ def main(args: argparse.Namespace) -> int:
     if sc.run.delay < 1:
         raise ScenarioError("run.delay", "an integer >= 1 for a network run (no network delivers "
                             "within the step that sent)", str(sc.run.delay))
+    if args.restart and args.external:
+        raise ValueError("--restart: the supervisor restarts only the agents it starts; restart an "
+                         "external agent by hand with 'etcnet agent ... --checkpoint DIR --restore'")
     scale = args.scale or sc.run.scale
     run_id = args.run_id or secrets.token_hex(4)
     out = Path(args.out) if args.out else Path("runs") / (

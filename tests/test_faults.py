@@ -122,6 +122,8 @@ def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path, capsy
     assert s["consensus_error_final"] < 1e-2
     # the others' records: none lost, not even those sent to agent 5 while it was down
     assert sum(s["unrecovered"]) == 0
+    # its neighbours saw only records with new sequence numbers: nothing rejected anywhere
+    assert s["rejected"] == {}
     assert all(s["steps_done"][i] == 2000 for i in range(6))
     assert "**Restart**: agent 5" in (out / "report.md").read_text()
     with capsys.disabled():
