@@ -24,6 +24,8 @@ class View:
     late: dict[int, int] = field(default_factory=dict)
     overruns: dict[int, int] = field(default_factory=dict)
     rejected: dict[int, int] = field(default_factory=dict)
+    gaps: dict[int, int] = field(default_factory=dict)
+    refetched: dict[int, int] = field(default_factory=dict)
     alive: set[int] = field(default_factory=set)
 
     def update(self, agent: int, tel: dict) -> None:
@@ -33,6 +35,8 @@ class View:
         self.late[agent] = tel["late"]
         self.overruns[agent] = tel["overruns"]
         self.rejected[agent] = sum(tel["rejected"].values())
+        self.gaps[agent] = tel["gaps"]
+        self.refetched[agent] = tel["refetched"]
 
     def sim_time(self) -> float:
         return min(self.step.values(), default=0) * self.h
@@ -48,6 +52,7 @@ class View:
         ids = range(1, self.N + 1)
         return (f"t={self.sim_time():7.2f}/{self.T:g}s err={'n/a' if err is None else f'{err:.3e}'} "
                 f"events={[self.events.get(i, 0) for i in ids]} late={sum(self.late.values())} "
+                f"gaps={sum(self.gaps.values())} refetched={sum(self.refetched.values())} "
                 f"overruns={sum(self.overruns.values())} rejected={sum(self.rejected.values())} "
                 f"alive={len(self.alive)}/{self.N}")
 
@@ -55,11 +60,13 @@ class View:
         err = self.consensus_error()
         t = Table(title=f"etcnet  t = {self.sim_time():.2f} / {self.T:g} s   ||delta|| = "
                         f"{'n/a' if err is None else f'{err:.3e}'}")
-        for col in ("agent", "alive", "step", "events", "late", "overruns", "rejected"):
+        for col in ("agent", "alive", "step", "events", "late", "gaps", "refetched", "overruns",
+                    "rejected"):
             t.add_column(col, justify="right")
         for i in range(1, self.N + 1):
             t.add_row(str(i), "yes" if i in self.alive else "NO", str(self.step.get(i, "-")),
                       str(self.events.get(i, 0)), str(self.late.get(i, 0)),
+                      str(self.gaps.get(i, 0)), str(self.refetched.get(i, 0)),
                       str(self.overruns.get(i, 0)), str(self.rejected.get(i, 0)))
         return t
 
