@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import IO, Sequence
 
+from supervisor.secrets import make_secrets
+
 REPO = Path(__file__).resolve().parents[1]
 SUBNET = "10.231.7"
 HOSTS = ("router", "agentsA", "agentsB", "super")
@@ -62,10 +64,15 @@ class Namespaces:
         self.procs.append(proc)
         return proc
 
-    def router_endpoint(self, delay_ms: float, log: IO | int) -> str:
-        """Start the router (and a delay proxy in front of it if ``delay_ms``); its endpoint."""
+    def router_endpoint(self, delay_ms: float, log: IO | int, secure: Path | None = None) -> str:
+        """Start the router (and a delay proxy in front of it if ``delay_ms``); its endpoint.
+
+        With ``secure``, the router requires the credentials in that folder.
+        """
         addr = self.addr["router"]
-        self.spawn("router", ["-m", "supervisor", "router", "-l", f"tcp/{addr}:{ROUTER_PORT}"], log)
+        extra = [] if secure is None else ["--secure", str(secure)]
+        self.spawn("router", ["-m", "supervisor", "router", "-l", f"tcp/{addr}:{ROUTER_PORT}", *extra],
+                   log)
         if not delay_ms:
             return f"tcp/{addr}:{ROUTER_PORT}"
         self.spawn("router", ["-m", "supervisor", "delay-proxy", "--listen", f"{addr}:{PROXY_PORT}",
@@ -98,22 +105,30 @@ class Namespaces:
 
 def run_across(bed: Namespaces, out: Path, run: str, scale: float, delay_ms: float = 0.0,
                loss: float = 0.0, scenario: Path = REPO / "scenarios" / "paper.toml",
-               timeout: float = 240) -> tuple[int, list[int]]:
+               timeout: float = 240, secure: Path | None = None) -> tuple[int, list[int]]:
     """Router (behind a delay proxy if asked), agents 1-3, agents 4-6, supervisor, one host each.
 
     ``delay_ms`` is agent to agent, one way: the proxy holds half of it on each link.
-    Loss, if any, is applied in the router's namespace. Returns the supervisor's exit code
+    Loss, if any, is applied in the router's namespace. With ``secure`` (a folder) every
+    process authenticates with its own credentials from there. Returns the supervisor's exit code
     and the agents'. Process output goes to ``out``/../``run``.log.
     """
     n_agents = 6
+    if secure is not None:
+        make_secrets(secure, n_agents)
     log = (out.parent / f"{run}.log").open("w")
-    endpoint = bed.router_endpoint(delay_ms / 2, log)
+    endpoint = bed.router_endpoint(delay_ms / 2, log, secure)
     if loss:
         bed.drop("router", loss)
+
+    def creds(user: str) -> list[str]:
+        return [] if secure is None else ["--credentials", str(secure / f"{user}.cred")]
+
     agents = [bed.spawn("agentsA" if i <= n_agents // 2 else "agentsB",
-                        ["-m", "agent", str(scenario), "--id", str(i), "--run", run, "-e", endpoint],
-                        log) for i in range(1, n_agents + 1)]
+                        ["-m", "agent", str(scenario), "--id", str(i), "--run", run, "-e", endpoint,
+                         *creds(f"agent{i}")], log) for i in range(1, n_agents + 1)]
+    sec = [] if secure is None else ["--secure", str(secure)]
     sup = bed.spawn("super", ["-m", "supervisor", "run", str(scenario), "--external", "--run-id", run,
-                              "-e", endpoint, "--scale", str(scale), "--out", str(out)], log)
+                              "-e", endpoint, "--scale", str(scale), "--out", str(out), *sec], log)
     code = sup.wait(timeout=timeout)
     return code, [a.wait(timeout=30) for a in agents]

@@ -56,3 +56,28 @@ def test_50_ms_delay_and_5_percent_loss_still_reach_consensus(testbed, tmp_path)
     assert min(c["rtt"] for c in s["clocks"].values()) > 0.09  # 4 proxy hops of 25 ms
     testbed.close()
     assert_gone([p.pid for p in testbed.procs])
+
+
+def test_secure_run_across_four_hosts(testbed, tmp_path):
+    out = tmp_path / "run"
+    code, agents = run_across(testbed, out, "multisecure1", scale=4, secure=tmp_path / "secrets")
+    assert code == 0 and agents == [0] * 6, (tmp_path / "multisecure1.log").read_text()[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["final_step"] == 2000 and s["agents_lost"] == [] and s["rejected"] == {}
+    if sum(s["late_records"]) == 0:
+        assert s["events"] == s["reference"]["events"]
+    # from the supervisor's host: with the supervisor's credentials a session opens, without
+    # any it is refused (exit 3), so the refusal is the router's, not the network's
+    for creds, expected in ((tmp_path / "secrets" / "supervisor.cred", 0), (None, 3)):
+        extra = (f"client_credentials(*read_credentials(Path({str(creds)!r})))" if creds else "()")
+        probe = ("import sys, zenoh; from pathlib import Path; "
+                 "from supervisor.session import make_config; "
+                 "from supervisor.secrets import read_credentials; "
+                 "from protocol.netconfig import client_credentials; "
+                 f"c = make_config('client', ['tcp/{testbed.addr['router']}:7447'], [], None, [], "
+                 f"{extra}); c.insert_json5('connect/timeout_ms', '2000')\n"
+                 "try:\n    zenoh.open(c).close()\nexcept zenoh.ZError:\n    sys.exit(3)")
+        probe_proc = testbed.spawn("super", ["-c", probe], subprocess.DEVNULL)
+        assert probe_proc.wait(timeout=30) == expected, creds
+    testbed.close()
+    assert_gone([p.pid for p in testbed.procs])
