@@ -2,13 +2,13 @@
 
 import shutil
 import subprocess
-import time
 
 import pytest
 import zenoh
 
 from protocol.netconfig import tls
 from supervisor.session import free_port, make_config
+from tests.conftest import wait_for
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")
 
@@ -39,15 +39,11 @@ def test_tls_endpoint_carries_a_put_and_refuses_an_unknown_ca(tmp_path):
         with zenoh.open(client) as cs:
             assert all(str(link.src).startswith("tls/") for link in cs.info.links())
             pub = cs.declare_publisher("etcnet/tls/test")
-            deadline = time.monotonic() + 5
-            while not pub.matching_status.matching and time.monotonic() < deadline:
-                time.sleep(0.01)
+            wait_for(lambda: pub.matching_status.matching, 5, "the router's subscriber")
             pub.put(b"over tls")
             pub.undeclare()
-        deadline = time.monotonic() + 5
-        while (sample := sub.try_recv()) is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert sample is not None and sample.payload.to_bytes() == b"over tls"
+        sample = wait_for(sub.try_recv, 5, "the put over TLS")
+        assert sample.payload.to_bytes() == b"over tls"
         with pytest.raises(zenoh.ZError):
             zenoh.open(stranger).close()
         sub.undeclare()
