@@ -338,8 +338,8 @@ class AgentNode:
                 "superseded": c.superseded, "overruns": clock.overruns if clock else 0,
                 "rejected": dict(self.inbox.rejected), "gaps": self.inbox.gaps,
                 "refetched": self.inbox.refetched, "unrecovered": self.inbox.unrecovered(),
-                "queries": self.refetch.queries, "duplicates": self.inbox.duplicates, "supervisor_outages": self.watch.outages,
-                "supervisor_lost": self.supervisor_lost}
+                "queries": self.refetch.queries, "duplicates": self.inbox.duplicates,
+                "supervisor_outages": self.watch.outages, "supervisor_lost": self.supervisor_lost}
 
     def _telemetry(self) -> dict:
         return {**self._counters(), "x": self.core.x.tolist(), "e": self.core.error_norm,
