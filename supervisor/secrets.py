@@ -33,9 +33,12 @@ class Secrets:
 
 
 def _write_private(path: Path, text: str) -> None:
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    # owner-only from the first byte, and whole or absent for a reader (rename)
+    tmp = path.with_name(f".{path.name}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(text)
+    os.replace(tmp, path)
 
 
 def make_secrets(folder: Path, N: int) -> Secrets:
@@ -49,9 +52,10 @@ def make_secrets(folder: Path, N: int) -> Secrets:
     folder.chmod(0o700)
     users = [agent_user(i) for i in range(1, N + 1)] + [SUPERVISOR_USER]
     lines = [f"{u}:{secrets.token_urlsafe(18)}" for u in users]
-    _write_private(folder / DICTIONARY, "\n".join(lines) + "\n")
     for user, line in zip(users, lines):
         _write_private(folder / f"{user}.cred", line + "\n")
+    # the dictionary last: where it exists, every credentials file does
+    _write_private(folder / DICTIONARY, "\n".join(lines) + "\n")
     return Secrets(folder, N)
 
 
