@@ -24,6 +24,11 @@ def security(credentials: str | None, ca: str | None, cert: str | None,
     """Settings from ``--credentials FILE`` and the TLS files."""
     pairs = tls(ca, cert, key)
     if credentials:
-        user, password = parse_credentials(Path(credentials).read_text(), "--credentials")
+        try:
+            text = Path(credentials).read_text()
+        except OSError as exc:
+            raise ValueError(f"--credentials: expected a readable 'user:password' file, "
+                             f"found {credentials!r} ({exc.strerror})") from None
+        user, password = parse_credentials(text, "--credentials")
         pairs += client_credentials(user, password)
     return pairs
