@@ -75,3 +75,16 @@ def assert_gone(pids) -> None:
         # a zombie is gone for good once reaped; anything else is an orphan
         state = Path(f"/proc/{pid}/stat").read_text().split()[2] if Path(f"/proc/{pid}").exists() else "X"
         assert state in ("Z", "X"), f"process {pid} is still running (state {state})"
+
+
+def assert_equal_to_reference(s: dict) -> None:
+    """A complete run: equal to the reference where no record was late, in consensus anyway.
+
+    A late record (a host stall, a slow link) changes the control applied meanwhile, so only a
+    run without one must match the reference's events and final error.
+    """
+    assert s["final_step"] == 2000
+    if sum(s["late_records"]) == 0:
+        assert s["events"] == s["reference"]["events"]
+        assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9
+    assert s["consensus_error_final"] < max(1e-2, 2 * s["reference"]["consensus_error_final"])

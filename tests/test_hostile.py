@@ -9,7 +9,7 @@ import zenoh
 from protocol import keys
 from protocol.messages import Event, encode
 from supervisor.session import free_port, make_config
-from tests.conftest import REPO, SCENARIOS, wait_for
+from tests.conftest import REPO, SCENARIOS, assert_equal_to_reference, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -60,8 +60,7 @@ def test_hostile_messages_rejected_by_reason_run_still_equals_reference(tmp_path
     for receiver in (1, 5):  # agents 1 and 5 receive from agent 4
         assert s["rejected_per_agent"][receiver - 1] == expected, s["rejected_per_agent"]
     assert s["rejected"] == {r: 2 for r in payloads}
-    assert s["events"] == s["reference"]["events"]
-    assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9
+    assert_equal_to_reference(s)
 
 
 def _is_telemetry(sample) -> bool:

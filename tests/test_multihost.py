@@ -10,7 +10,7 @@ import subprocess
 
 import pytest
 
-from tests.conftest import assert_gone
+from tests.conftest import assert_equal_to_reference, assert_gone
 from tests.netns import Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
@@ -34,11 +34,8 @@ def test_paper_example_across_four_hosts(testbed, tmp_path):
     code, agents = run_across(testbed, out, "multihost1", scale=4)
     assert code == 0 and agents == [0] * 6, (tmp_path / "multihost1.log").read_text()[-3000:]
     s = json.loads((out / "summary.json").read_text())
-    assert s["final_step"] == 2000 and s["agents_lost"] == []
-    assert s["consensus_error_final"] < 1e-2
-    if sum(s["late_records"]) == 0:
-        assert s["events"] == s["reference"]["events"]
-        assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9
+    assert s["agents_lost"] == [] and s["consensus_error_final"] < 1e-2
+    assert_equal_to_reference(s)
     testbed.close()
     assert_gone([p.pid for p in testbed.procs])
 
@@ -63,9 +60,8 @@ def test_secure_run_across_four_hosts(testbed, tmp_path):
     code, agents = run_across(testbed, out, "multisecure1", scale=4, secure=tmp_path / "secrets")
     assert code == 0 and agents == [0] * 6, (tmp_path / "multisecure1.log").read_text()[-3000:]
     s = json.loads((out / "summary.json").read_text())
-    assert s["final_step"] == 2000 and s["agents_lost"] == [] and s["rejected"] == {}
-    if sum(s["late_records"]) == 0:
-        assert s["events"] == s["reference"]["events"]
+    assert s["agents_lost"] == [] and s["rejected"] == {}
+    assert_equal_to_reference(s)
     # from the supervisor's host: with the supervisor's credentials a session opens, without
     # any it is refused (exit 3), so the refusal is the router's, not the network's
     for creds, expected in ((tmp_path / "secrets" / "supervisor.cred", 0), (None, 3)):

@@ -8,7 +8,8 @@ import time
 
 import pytest
 
-from tests.conftest import REPO, SCENARIOS, agent_pids, assert_gone, etcnet, lines, wait_for
+from tests.conftest import (REPO, SCENARIOS, agent_pids, assert_equal_to_reference, assert_gone,
+                            etcnet, lines, wait_for)
 
 pytestmark = pytest.mark.slow
 
@@ -21,18 +22,10 @@ def _run(tmp_path, scenario="paper.toml", *extra, timeout=180):
     return out, json.loads((out / "summary.json").read_text())
 
 
-def _equal_to_reference(s):
-    assert s["final_step"] == 2000
-    if sum(s["late_records"]) == 0:
-        assert s["events"] == s["reference"]["events"]
-        assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9
-    assert s["consensus_error_final"] < max(1e-2, 2 * s["reference"]["consensus_error_final"])
-
-
 @pytest.mark.parametrize("scenario", ["paper.toml", "disturbed.toml"])
 def test_network_run_equals_reference_and_leaves_no_process(tmp_path, scenario):
     out, s = _run(tmp_path, scenario)
-    _equal_to_reference(s)
+    assert_equal_to_reference(s)
     assert s["messages"] == s["events_total"] + 6
     assert s["agents_lost"] == [] and s["rejected"] == {}
     pids = agent_pids(out)
@@ -47,7 +40,7 @@ def test_network_run_equals_reference_and_leaves_no_process(tmp_path, scenario):
 
 def test_predictor_zoh_network_equals_reference(tmp_path):
     out, s = _run(tmp_path, "paper.toml", "--rule", "predictor-zoh")
-    _equal_to_reference(s)
+    assert_equal_to_reference(s)
     assert s["events_total"] == 0
 
 

@@ -13,7 +13,7 @@ from protocol.messages import Control, Event, encode
 from protocol.netconfig import client_credentials
 from supervisor.secrets import read_credentials
 from supervisor.session import free_port, make_config
-from tests.conftest import REPO, SCENARIOS, wait_for
+from tests.conftest import REPO, SCENARIOS, assert_equal_to_reference, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -70,6 +70,4 @@ def test_secure_run_refuses_strangers_and_drops_impersonation(tmp_path, paper):
     assert receivers_of_4 == [1, 5]
     for i in receivers_of_4:
         assert s["rejected_per_agent"][i - 1] == {"agent_mismatch": 1}, s["rejected_per_agent"]
-    if sum(s["late_records"]) == 0:
-        assert s["events"] == s["reference"]["events"]
-        assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9
+    assert_equal_to_reference(s)
