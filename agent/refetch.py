@@ -61,16 +61,16 @@ class Refetcher:
         self.not_before: dict[int, float] = {}
         self.queries = 0
 
-    def ask(self, agent: int, first: int | None) -> bool:
-        """Query ``agent`` for its records from ``first`` (None: its newest); False if busy."""
+    def ask(self, agent: int, first: int | None) -> None:
+        """Query ``agent`` for its records from ``first`` (None: its newest), unless a query
+        to it is still out or was sent less than :data:`RETRY_S` ago."""
         now = time.monotonic()
         if agent in self.pending or now < self.not_before.get(agent, 0.0):
-            return False
+            return
         self.pending[agent] = self.s.get(selector(self.run, agent, first), timeout=QUERY_TIMEOUT_S,
                                          consolidation=zenoh.ConsolidationMode.NONE)
         self.not_before[agent] = now + RETRY_S
         self.queries += 1
-        return True
 
     def poll(self) -> list[tuple[int, bytes]]:
         """Replies that have arrived, as ``(agent, payload)``; finished queries are dropped."""
@@ -87,6 +87,3 @@ class Refetcher:
                 if reply.ok is not None:
                     out.append((agent, reply.ok.payload.to_bytes()))
         return out
-
-    def busy(self) -> bool:
-        return bool(self.pending)

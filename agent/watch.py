@@ -26,7 +26,6 @@ class Watch:
                                                               history=True)
         self.sup = session.liveliness().declare_subscriber(keys.supervisor_alive(run), history=True)
         self.seen: set[int] = set()
-        self.sup_seen = False
         self.sup_gone_at: float | None = None
         self.outages = 0
 
@@ -43,7 +42,7 @@ class Watch:
                 self.seen.add(parsed[1])
         while (sample := self.sup.try_recv()) is not None:
             if sample.kind == zenoh.SampleKind.PUT:
-                self.sup_seen, self.sup_gone_at = True, None
+                self.sup_gone_at = None
             elif self.sup_gone_at is None:
                 self.sup_gone_at = time.monotonic()
                 self.outages += 1

@@ -122,15 +122,11 @@ class AgentCore:
 
     def advance(self) -> Record | None:
         """Phases 1-4 of boundary ``s + 1``: plant, propagate, apply due records, trigger."""
-        m = self.model
-        x = self._plant_and_predictors()
+        self._plant_and_predictors()
         self._apply_due(self.s - self.delay)
-        self.error_norm = float(np.linalg.norm(self.own[:self.n] - x))
-        self.threshold = m.threshold(self.s)
+        self._measure()
         if self.periodic or self.error_norm >= self.threshold:
-            self.counters.events += 1
-            self.counters.event_steps.append(self.s)
-            return self._event()
+            return self.fresh_record()
         return None
 
     def control(self) -> None:
@@ -168,17 +164,20 @@ class AgentCore:
         self.u = np.zeros_like(self.u)
         for _ in range(steps):
             self._plant_and_predictors()
-        self.error_norm = float(np.linalg.norm(self.own[:self.n] - self.x))
-        self.threshold = self.model.threshold(self.s)
+        self._measure()
 
     def fresh_record(self) -> Record:
-        """An event now, whatever the trigger says (a restarted agent announces itself)."""
+        """An event now (the trigger fired, or a restarted agent announces itself)."""
         self.counters.events += 1
         self.counters.event_steps.append(self.s)
         return self._event()
 
     # ---- internals -------------------------------------------------------------
-    def _plant_and_predictors(self) -> np.ndarray:
+    def _measure(self) -> None:
+        self.error_norm = float(np.linalg.norm(self.own[:self.n] - self.x))
+        self.threshold = self.model.threshold(self.s)
+
+    def _plant_and_predictors(self) -> None:
         m = self.model
         x = m.Ad @ self.x + m.Bd @ self.u
         if self.sigma > 0:
@@ -192,7 +191,6 @@ class AgentCore:
         self.hist_x[row] = x
         if self.phi_theta is not None:
             self.hist_theta[row] = self.phi_theta @ self.hist_theta[(self.s - 1) % self.H]
-        return x
 
     def _event(self) -> Record:
         self.seq += 1
@@ -241,8 +239,7 @@ class AgentCore:
             self.counters.stale += 1
             self._set_block(self.s, j, self.x - zeta[:self.n])
             return False
-        self.resets.setdefault(rec.step, {})[j] = rec.x
-        return True
+        return self._owe_reset(rec)
 
     def _owe_reset(self, rec: Record) -> bool:
         if self.phi_theta is None or self.s - rec.step >= self.H - 1:

@@ -27,6 +27,11 @@ def supervisor_alive(run: str) -> str:
     return f"{PREFIX}/{run}/supervisor/alive"
 
 
+def router_alive() -> str:
+    """The token of an ``etcnet router`` (for anyone who watches routers come and go)."""
+    return f"{PREFIX}/router/alive"
+
+
 def parse_agent_key(key: str) -> tuple[str, int, str] | None:
     """``(run, agent, topic)`` of an agent key, or None if it is not one."""
     m = _AGENT_KEY.match(str(key))

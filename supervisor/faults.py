@@ -92,7 +92,7 @@ class Restarter:
             r["back"] = time.time()
             self.rec.log(f"agent {agent} back: recovered {r['back'] - r['died']:.3f} s after it died")
 
-    def on_record(self, agent: int, step: int) -> None:
+    def on_record(self, agent: int) -> None:
         for r in self.p.restarts:
             if r["agent"] == agent and r["first_record"] is None:
-                r["first_record"], r["first_record_step"] = time.time(), step
+                r["first_record"] = time.time()

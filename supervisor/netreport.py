@@ -68,7 +68,9 @@ def _restarts(p: "Progress") -> list[dict]:
     out = []
     for r in p.restarts:
         said = p.summaries.get(r["agent"], {}).get("restarts", [])
-        resumed = said[sum(1 for q in out if q["agent"] == r["agent"])] if said else {}
+        nth = sum(1 for q in out if q["agent"] == r["agent"])
+        # an agent that died again before its next checkpoint forgot that restart
+        resumed = said[nth] if nth < len(said) else {}
         rel = {k: (r[k] - r["died"]) if r.get(k) is not None else None
                for k in ("respawned", "back", "first_record")}
         out.append({"agent": r["agent"], "died_sim": r["died_sim"], "restarted_after_s": rel["respawned"],

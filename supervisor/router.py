@@ -9,7 +9,8 @@ from pathlib import Path
 
 import zenoh
 
-from protocol.netconfig import router_security, tls
+from protocol import keys
+from protocol.netconfig import tls
 from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import make_config
 
@@ -29,7 +30,7 @@ def main(args: argparse.Namespace) -> int:
     extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
     if args.secure:
         found = secrets_for(Path(args.secure), args.agents)
-        extra += router_security(str(found.dictionary.resolve()), found.N)
+        extra += found.router_settings()
         print(f"etcnet router: {found.N} agent users and the supervisor's in {found.folder}; "
               "access control on", flush=True)
     conf = make_config("router", [], listen, args.config, args.cfg, extra)
@@ -38,7 +39,7 @@ def main(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: done.set())
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
-        token = session.liveliness().declare_token("etcnet/router/alive")
+        token = session.liveliness().declare_token(keys.router_alive())
         print(f"etcnet router: listening on {', '.join(listen)}", flush=True)
         done.wait()
         token.undeclare()

@@ -18,6 +18,7 @@ from supervisor.dashboard import Dashboard, View
 from supervisor.faults import Restarter, RouterWatch
 from supervisor.launcher import Launcher
 from supervisor.recorder import Recorder
+from supervisor.secrets import Secrets
 
 POLL_S = 0.002
 
@@ -38,7 +39,7 @@ class RunOptions:
     agent_flags: tuple[str, ...] = ()
     run_id: str = ""
     clock_tolerance: float | None = None
-    secrets_dir: Path | None = None
+    secrets: Secrets | None = None
     supervisor_grace: float = 5.0
     client: bool = False
     restart: bool = False
@@ -130,8 +131,8 @@ class Supervisor:
                 "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
                 "--rule", self.sc.trigger.rule, "--init", self.sc.init,
                 "--supervisor-grace", str(self.opts.supervisor_grace), *self.opts.agent_flags]
-        if self.opts.secrets_dir is not None:
-            argv += ["--credentials", str(self.opts.secrets_dir / f"{agent_user(i)}.cred")]
+        if self.opts.secrets is not None:
+            argv += ["--credentials", str(self.opts.secrets.cred(agent_user(i)))]
         if self.opts.restart:
             argv += ["--checkpoint", str(self._checkpoints())]
         return argv
@@ -249,7 +250,7 @@ class Supervisor:
                 if ev.step > 0:
                     self.p.events_seen.setdefault(ev.agent, []).append(ev.step)
                 if self.restarter:
-                    self.restarter.on_record(ev.agent, ev.step)
+                    self.restarter.on_record(ev.agent)
                 self.rec.jsonl("events.jsonl", {"agent": ev.agent, "seq": ev.seq, "step": ev.step,
                                                 "t": ev.step * self.sc.run.h, "x": ev.x,
                                                 "wall": time.time()})

@@ -11,11 +11,11 @@ from pathlib import Path
 import zenoh
 
 from protocol.errors import ScenarioError
-from protocol.netconfig import SUPERVISOR_USER, client_credentials, router_security, tls
+from protocol.netconfig import SUPERVISOR_USER, tls
 from protocol.scenario import INITS, RULES
 from supervisor.run import RunOptions, Supervisor
 from supervisor.scenarios import scenario_from_args
-from supervisor.secrets import load_secrets, make_secrets, read_credentials
+from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import free_port, make_config
 
 
@@ -43,17 +43,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _security(args: argparse.Namespace, out: Path, N: int,
-              embedded: bool) -> tuple[list[tuple[str, str]], Path | None]:
-    """Session settings for ``--secure`` and TLS, and the credentials folder if any."""
+              embedded: bool) -> tuple[list[tuple[str, str]], Secrets | None]:
+    """Session settings for ``--secure`` and TLS, and the credentials if any."""
     extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
     if args.secure is None:
         return extra, None
-    folder = Path(args.secure) if args.secure else out / "secrets"
+    folder = (Path(args.secure) if args.secure else out / "secrets").resolve()
     if embedded:
         found = make_secrets(folder, N)
-        return extra + router_security(str(found.dictionary.resolve()), N), found.folder.resolve()
+        return extra + found.router_settings(), found
     found = load_secrets(folder)
-    return extra + client_credentials(*read_credentials(found.cred(SUPERVISOR_USER))), found.folder
+    return extra + found.client_settings(SUPERVISOR_USER), found
 
 
 def main(args: argparse.Namespace) -> int:
@@ -77,11 +77,11 @@ def main(args: argparse.Namespace) -> int:
         listen = args.listen or [f"tcp/127.0.0.1:{free_port()}"]
         endpoint = listen[0].replace("0.0.0.0", "127.0.0.1")
         mode = args.mode or "router"
-    extra, secrets_dir = _security(args, out, sc.N, embedded=not args.connect)
+    extra, creds = _security(args, out, sc.N, embedded=not args.connect)
     conf = make_config(mode, args.connect, listen, args.config, args.cfg, extra)
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
                       endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
-                      secrets_dir=secrets_dir, supervisor_grace=args.supervisor_grace,
+                      secrets=creds, supervisor_grace=args.supervisor_grace,
                       client=mode == "client", restart=args.restart)
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:

@@ -12,7 +12,8 @@ import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
-from protocol.netconfig import SUPERVISOR_USER, agent_user, parse_credentials
+from protocol.netconfig import (SUPERVISOR_USER, agent_user, client_credentials, parse_credentials,
+                                router_security)
 
 DICTIONARY = "users.txt"
 
@@ -30,6 +31,13 @@ class Secrets:
 
     def cred(self, user: str) -> Path:
         return self.folder / f"{user}.cred"
+
+    def router_settings(self) -> list[tuple[str, str]]:
+        """A router that authenticates with this dictionary and applies the access control."""
+        return router_security(str(self.dictionary.resolve()), self.N)
+
+    def client_settings(self, user: str) -> list[tuple[str, str]]:
+        return client_credentials(*read_credentials(self.cred(user)))
 
 
 def _write_private(path: Path, text: str) -> None:
@@ -50,13 +58,14 @@ def make_secrets(folder: Path, N: int) -> Secrets:
         return found
     folder.mkdir(parents=True, exist_ok=True)
     folder.chmod(0o700)
+    made = Secrets(folder, N)
     users = [agent_user(i) for i in range(1, N + 1)] + [SUPERVISOR_USER]
     lines = [f"{u}:{secrets.token_urlsafe(18)}" for u in users]
     for user, line in zip(users, lines):
-        _write_private(folder / f"{user}.cred", line + "\n")
+        _write_private(made.cred(user), line + "\n")
     # the dictionary last: where it exists, every credentials file does
-    _write_private(folder / DICTIONARY, "\n".join(lines) + "\n")
-    return Secrets(folder, N)
+    _write_private(made.dictionary, "\n".join(lines) + "\n")
+    return made
 
 
 def load_secrets(folder: Path) -> Secrets:

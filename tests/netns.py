@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import IO, Sequence
 
+from protocol.netconfig import agent_user
 from supervisor.secrets import make_secrets
 
 REPO = Path(__file__).resolve().parents[1]
@@ -114,19 +115,18 @@ def run_across(bed: Namespaces, out: Path, run: str, scale: float, delay_ms: flo
     and the agents'. Process output goes to ``out``/../``run``.log.
     """
     n_agents = 6
-    if secure is not None:
-        make_secrets(secure, n_agents)
+    creds = None if secure is None else make_secrets(secure, n_agents)
     log = (out.parent / f"{run}.log").open("w")
     endpoint = bed.router_endpoint(delay_ms / 2, log, secure)
     if loss:
         bed.drop("router", loss)
 
-    def creds(user: str) -> list[str]:
-        return [] if secure is None else ["--credentials", str(secure / f"{user}.cred")]
+    def flags(i: int) -> list[str]:
+        return [] if creds is None else ["--credentials", str(creds.cred(agent_user(i)))]
 
     agents = [bed.spawn("agentsA" if i <= n_agents // 2 else "agentsB",
                         ["-m", "agent", str(scenario), "--id", str(i), "--run", run, "-e", endpoint,
-                         *creds(f"agent{i}")], log) for i in range(1, n_agents + 1)]
+                         *flags(i)], log) for i in range(1, n_agents + 1)]
     sec = [] if secure is None else ["--secure", str(secure)]
     sup = bed.spawn("super", ["-m", "supervisor", "run", str(scenario), "--external", "--run-id", run,
                               "-e", endpoint, "--scale", str(scale), "--out", str(out), *sec], log)

@@ -11,7 +11,7 @@ import subprocess
 import pytest
 
 from tests.conftest import assert_equal_to_reference, assert_gone
-from tests.netns import Namespaces, run_across
+from tests.netns import ROUTER_PORT, Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
 
@@ -70,7 +70,7 @@ def test_secure_run_across_four_hosts(testbed, tmp_path):
                  "from supervisor.session import make_config; "
                  "from supervisor.secrets import read_credentials; "
                  "from protocol.netconfig import client_credentials; "
-                 f"c = make_config('client', ['tcp/{testbed.addr['router']}:7447'], [], None, [], "
+                 f"c = make_config('client', ['tcp/{testbed.addr['router']}:{ROUTER_PORT}'], [], None, [], "
                  f"{extra}); c.insert_json5('connect/timeout_ms', '2000')\n"
                  "try:\n    zenoh.open(c).close()\nexcept zenoh.ZError:\n    sys.exit(3)")
         probe_proc = testbed.spawn("super", ["-c", probe], subprocess.DEVNULL)
