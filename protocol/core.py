@@ -17,7 +17,8 @@ from protocol.model import Model
 
 DEFAULT_HISTORY = 1024
 # rebuilt from the scenario on restore, not checkpointed
-_REBUILT = ("model", "phi_own", "phi_rec", "phi_theta", "weights", "in_nb")
+_REBUILT = ("model", "phi_own", "phi_rec", "phi_theta", "weights", "in_nb", "in_blocks",
+            "other_blocks")
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +83,11 @@ class AgentCore:
         self.hist_x = np.zeros((history, self.n))
         self.hist_theta = np.zeros((history, model.theta_size))
         self.resets: dict[int, dict[int, np.ndarray]] = {}
+        # predictor-rebase: the additive reset each own event added to thetahat_i, by step
+        self.rebases: dict[int, np.ndarray] = {}
+        self.in_blocks = [(j, block_of(self.k, j) * self.n) for j in self.in_nb]
+        self.other_blocks = [block_of(self.k, p) * self.n for p in range(model.N)
+                             if p != self.k and p not in self.weights]
         self.own = np.zeros(self.n + model.theta_size)
         self.seq = -1
         self.recv: dict[int, np.ndarray] = {}
@@ -170,11 +176,13 @@ class AgentCore:
         """An event now (the trigger fired, or a restarted agent announces itself)."""
         self.counters.events += 1
         self.counters.event_steps.append(self.s)
+        if self.model.rebase:
+            self._rebase()
         return self._event()
 
     # ---- internals -------------------------------------------------------------
     def _measure(self) -> None:
-        self.error_norm = float(np.linalg.norm(self.own[:self.n] - self.x))
+        self.error_norm = self.model.trigger_error(self.own[:self.n] - self.x)
         self.threshold = self.model.threshold(self.s)
 
     def _plant_and_predictors(self) -> None:
@@ -197,6 +205,21 @@ class AgentCore:
         theta = self.theta.copy()
         self.own = np.concatenate([self.x, theta])
         return Record(self.id, self.seq, self.s, self.x.copy(), theta)
+
+    def _rebase(self) -> None:
+        # thetahat_i still carries i's own noise since its in-neighbours' last records; re-base
+        # it on what i predicts of them now, so the record's predicted input is right at once
+        if not self.in_blocks:
+            return
+        n, theta = self.n, self.theta
+        delta = np.zeros_like(theta)
+        for j, b in self.in_blocks:
+            delta[b:b + n] = (self.x - self.recv[j][:n]) - theta[b:b + n]
+        mean = np.mean([delta[b:b + n] for _, b in self.in_blocks], axis=0)
+        for b in self.other_blocks:
+            delta[b:b + n] = mean
+        theta += delta               # theta is the history row of this step
+        self.rebases[self.s] = delta
 
     def _control(self) -> None:
         xhat = self.own[:self.n]
@@ -254,10 +277,15 @@ class AgentCore:
     def _replay(self, start: int) -> None:
         # the predictor is linear: re-running it from the oldest new stamp with every
         # reset in stamp order is exact whatever order the records arrived in
+        # a re-base is additive and precedes the resets of its step (records stamped t are
+        # applied after i's own event at t); at ``start`` the row already holds it
         for t in range(start, self.s + 1):
             if t > start:
                 self.hist_theta[t % self.H] = self.phi_theta @ self.hist_theta[(t - 1) % self.H]
+                if t in self.rebases:
+                    self.hist_theta[t % self.H] += self.rebases[t]
             for j, xj in sorted(self.resets.get(t, {}).items()):
                 self._set_block(t, j, self.hist_x[t % self.H] - xj)
-        for old in [t for t in self.resets if t < self.s - self.H + 2]:
-            del self.resets[old]
+        for kept in (self.resets, self.rebases):
+            for old in [t for t in kept if t < self.s - self.H + 2]:
+                del kept[old]

@@ -4,7 +4,7 @@ A record of agent j is the vector ``zeta_j``: ``[x_j; thetahat_j]`` under the
 predictor rules, ``[x_j]`` under the zero-input rules. Its prediction one step
 ahead is ``record_step(j) @ zeta_j``; the predictor ``thetahat_i`` advances by
 ``theta_step(i)``. Every map is exact: an ``expm`` of the paper's generator,
-or for ``predictor-zoh`` the sampled-data loop itself.
+or for ``predictor-zoh`` and ``predictor-rebase`` the sampled-data loop itself.
 """
 
 from __future__ import annotations
@@ -16,7 +16,11 @@ from protocol.design import resolve_gain
 from protocol.matrices import m_matrix, omega, zoh
 from protocol.scenario import Scenario
 
-PREDICTOR_RULES = ("predictor", "predictor-zoh")
+PREDICTOR_RULES = ("predictor", "predictor-zoh", "predictor-rebase")
+# rules whose model is the sampled-data loop the agents run (Ad, Bd K), one step at a time
+ZOH_RULES = ("predictor-zoh", "predictor-rebase")
+# rules that trigger on the input's error |K e_i| / ||K|| and re-base their records
+REBASE_RULES = ("predictor-rebase",)
 
 
 class Model:
@@ -40,6 +44,10 @@ class Model:
         self.Ad, self.Bd = zoh(self.A, self.B, self.h)
         self._record: dict[int, np.ndarray] = {}
         self._theta: dict[int, np.ndarray] = {}
+        # the error reaches the loop only through K e_i: trigger on it, scaled by the
+        # spectral norm so that c0, c1 keep the units of ||e_i||
+        self.rebase = self.rule in REBASE_RULES
+        self.error_map = self.K / np.linalg.norm(self.K, 2) if self.rebase else None
 
     @property
     def has_theta(self) -> bool:
@@ -51,8 +59,7 @@ class Model:
         return (self.N - 1) * self.n if self.has_theta else 0
 
     def _pair(self) -> tuple[np.ndarray, np.ndarray]:
-        # predictor-zoh models the loop the agents run: held input, one step at a time
-        if self.rule == "predictor-zoh":
+        if self.rule in ZOH_RULES:
             return self.Ad, self.Bd @ self.K
         return self.A, self.BK
 
@@ -61,7 +68,7 @@ class Model:
         if j not in self._record:
             if not self.has_theta:
                 self._record[j] = expm(self.A * self.h)
-            elif self.rule == "predictor-zoh":
+            elif self.rule in ZOH_RULES:
                 Ad, BdK = self._pair()
                 self._record[j] = m_matrix(Ad, BdK, self.adj, j, self.theta_step(j))
             else:
@@ -71,11 +78,18 @@ class Model:
     def theta_step(self, i: int) -> np.ndarray:
         """One-step map of ``thetahat_i``: ``expm(Omega_i h)`` or ``Omega_i^d``."""
         if i not in self._theta:
-            if self.rule == "predictor-zoh":
+            if self.rule in ZOH_RULES:
                 self._theta[i] = omega(*self._pair(), self.adj, i)
             else:
                 self._theta[i] = expm(omega(self.A, self.BK, self.adj, i) * self.h)
         return self._theta[i]
+
+    def trigger_error(self, e: np.ndarray) -> float:
+        """What the trigger compares with the threshold: ``||e_i||``, or under
+        ``predictor-rebase`` ``||K e_i|| / ||K||`` (spectral norm)."""
+        if self.error_map is None:
+            return float(np.linalg.norm(e))
+        return float(np.linalg.norm(self.error_map @ e))
 
     def threshold(self, step: int) -> float:
         """Trigger threshold ``c0 + c1 exp(-alpha t)`` at boundary ``step``."""

@@ -17,7 +17,7 @@ import numpy as np
 
 from protocol.errors import ScenarioError
 
-RULES = ("predictor", "zero-input", "periodic", "predictor-zoh")
+RULES = ("predictor", "zero-input", "periodic", "predictor-zoh", "predictor-rebase")
 INITS = ("relay", "neighbors")
 
 # section -> allowed keys; anything else in a file is an error
