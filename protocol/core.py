@@ -16,6 +16,8 @@ from protocol.matrices import block_of
 from protocol.model import Model
 
 DEFAULT_HISTORY = 1024
+# disturbance samples drawn at once: the same stream as one draw per step, fewer calls
+NOISE_BATCH = 256
 # rebuilt from the scenario on restore, not checkpointed
 _REBUILT = ("model", "phi_own", "phi_rec", "phi_theta", "weights", "in_nb", "in_blocks",
             "other_blocks")
@@ -71,6 +73,8 @@ class AgentCore:
         self.sigma = sc.run.sigma
         self.periodic = sc.trigger.rule == "periodic"
         self.rng = np.random.default_rng([sc.run.seed, agent_id])
+        self.noise_scale = self.sigma * np.sqrt(self.h)
+        self.noise = np.zeros((0, self.n))
         self.in_nb = sc.graph.in_neighbours(self.k)
         self.weights = {j: float(model.adj[self.k, j]) for j in self.in_nb}
         self.degree = sum(self.weights.values())
@@ -186,19 +190,26 @@ class AgentCore:
         self.threshold = self.model.threshold(self.s)
 
     def _plant_and_predictors(self) -> None:
+        # ndarray.dot: the same BLAS product as @ with a third of its call overhead
         m = self.model
-        x = m.Ad @ self.x + m.Bd @ self.u
+        x = m.Ad.dot(self.x) + m.Bd.dot(self.u)
         if self.sigma > 0:
-            x = x + self.sigma * np.sqrt(self.h) * self.rng.standard_normal(self.n)
+            x = x + self.noise_scale * self._draw()
         self.x = x
         self.s += 1
-        self.own = self.phi_own @ self.own
+        self.own = self.phi_own.dot(self.own)
         for j in self.recv:
-            self.recv[j] = self.phi_rec[j] @ self.recv[j]
+            self.recv[j] = self.phi_rec[j].dot(self.recv[j])
         row = self.s % self.H
         self.hist_x[row] = x
         if self.phi_theta is not None:
-            self.hist_theta[row] = self.phi_theta @ self.hist_theta[(self.s - 1) % self.H]
+            self.hist_theta[row] = self.phi_theta.dot(self.hist_theta[(self.s - 1) % self.H])
+
+    def _draw(self) -> np.ndarray:
+        if not len(self.noise):
+            self.noise = self.rng.standard_normal((NOISE_BATCH, self.n))
+        z, self.noise = self.noise[0], self.noise[1:]
+        return z
 
     def _event(self) -> Record:
         self.seq += 1
@@ -226,9 +237,11 @@ class AgentCore:
         acc = self.degree * xhat
         for j, a in self.weights.items():
             acc = acc - a * self.recv[j][:self.n]
-        self.u = self.model.K @ acc
+        self.u = self.model.K.dot(acc)
 
     def _apply_due(self, due: int) -> None:
+        if not self.pending:
+            return
         ready = [r for r in self.pending if r.step <= due]
         if not ready:
             return

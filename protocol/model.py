@@ -9,6 +9,8 @@ or for ``predictor-zoh`` and ``predictor-rebase`` the sampled-data loop itself.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -44,6 +46,7 @@ class Model:
         self.Ad, self.Bd = zoh(self.A, self.B, self.h)
         self._record: dict[int, np.ndarray] = {}
         self._theta: dict[int, np.ndarray] = {}
+        self._threshold: dict[int, float] = {}  # one value per step, shared by the agents
         # the error reaches the loop only through K e_i: trigger on it, scaled by the
         # spectral norm so that c0, c1 keep the units of ||e_i||
         self.rebase = self.rule in REBASE_RULES
@@ -87,11 +90,14 @@ class Model:
     def trigger_error(self, e: np.ndarray) -> float:
         """What the trigger compares with the threshold: ``||e_i||``, or under
         ``predictor-rebase`` ``||K e_i|| / ||K||`` (spectral norm)."""
-        if self.error_map is None:
-            return float(np.linalg.norm(e))
-        return float(np.linalg.norm(self.error_map @ e))
+        # sqrt of the dot product is what np.linalg.norm computes, without its overhead
+        if self.error_map is not None:
+            e = self.error_map @ e
+        return math.sqrt(float(e.dot(e)))
 
     def threshold(self, step: int) -> float:
         """Trigger threshold ``c0 + c1 exp(-alpha t)`` at boundary ``step``."""
-        tr = self.scenario.trigger
-        return tr.c0 + tr.c1 * float(np.exp(-tr.alpha * step * self.h))
+        if step not in self._threshold:
+            tr = self.scenario.trigger
+            self._threshold[step] = tr.c0 + tr.c1 * float(np.exp(-tr.alpha * step * self.h))
+        return self._threshold[step]

@@ -50,6 +50,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from supervisor.sweep import main as sweep_main
+
+    return sweep_main(args)
+
+
 def cmd_agent(args: argparse.Namespace, rest: Sequence[str]) -> int:
     # the agent is its own program: exec it instead of importing it
     os.execv(sys.executable, [sys.executable, "-m", "agent", *rest])
@@ -89,6 +95,12 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="the paper's example: table, figures, report")
     r.add_argument("--out", default="docs/reproduce")
     r.add_argument("--scenario", help="default: scenarios/paper.toml")
+    from supervisor import sweep
+
+    sw = sub.add_parser("sweep", help="reference runs over rules, a c0/c1/alpha grid and seeds: "
+                        "Pareto curves, events at matched error", description=sweep.__doc__,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep.add_arguments(sw)
     sub.add_parser("agent", help="one agent process (same as python -m agent)", add_help=False)
     run = sub.add_parser("run", help="run N agent processes over Zenoh and report")
     from supervisor.runcmd import add_arguments
@@ -113,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cmd_agent(argparse.Namespace(), argv[1:])
     args = parser().parse_args(argv)
     handlers = {"check": cmd_check, "simulate": cmd_simulate, "reproduce": cmd_reproduce,
-                "run": cmd_run, "router": cmd_router, "delay-proxy": cmd_delay_proxy}
+                "sweep": cmd_sweep, "run": cmd_run, "router": cmd_router, "delay-proxy": cmd_delay_proxy}
     try:
         return handlers[args.cmd](args)
     except TheoryError as exc:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -77,6 +78,38 @@ def consensus(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: Path,
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     ax.set_title(title)
+    return _save(fig, path)
+
+
+@dataclass(frozen=True)
+class ParetoPanel:
+    """One panel of :func:`pareto`: per rule its ``(error, events)`` points and envelope."""
+
+    xlabel: str
+    curves: Mapping[str, tuple[Sequence[tuple[float, float]], Sequence[tuple[float, float]]]]
+    floor: float
+    marks: Sequence[float] = ()
+
+
+def pareto(panels: Sequence[ParetoPanel], path: Path, title: str) -> Path:
+    """Events against error (log-log): grid points as dots, each rule's envelope as a line,
+    the noise floor as a black and the matched error levels as dotted vertical lines."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
+    for ax, panel in zip(axes[0], panels):
+        for rule, (dots, env) in panel.curves.items():
+            line, = ax.plot([e for e, _ in env], [n for _, n in env], "-", lw=1.5, label=rule)
+            ax.plot([e for e, _ in dots], [n for _, n in dots], "o", ms=3, alpha=0.6,
+                    color=line.get_color())
+        ax.axvline(panel.floor, color="k", lw=1, label="periodic (noise floor)")
+        for x in panel.marks:
+            ax.axvline(x, color="grey", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(panel.xlabel)
+        ax.set_ylabel("events after t = 0 (mean over seeds)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title)
     return _save(fig, path)
 
 

@@ -101,3 +101,9 @@ def test_kill_9_of_one_agent_is_logged_within_a_second(tmp_path):
     assert "lost" in (out / "report.md").read_text()
     assert s["steps_done"][:5] == [2000] * 5
     assert_gone(pids.values())
+
+
+def test_predictor_rebase_network_with_noise_equals_reference(tmp_path):
+    out, s = _run(tmp_path, "disturbed.toml", "--rule", "predictor-rebase")
+    assert s["rule"] == "predictor-rebase" and s["events_total"] > 0
+    assert_equal_to_reference(s)
