@@ -135,6 +135,9 @@ def format_report(sc: Scenario, rep: CheckReport) -> str:
         lines.append(f"  lambda = {_c(lam):>18}: {', '.join(_c(e) for e in ev)}  [{flag}]")
     lines.append(f"max Re lambda(Pi) = {rep.pi_max_re:.6g}; alpha = {sc.trigger.alpha:g} "
                  f"(bound {rep.alpha_bound:.6g})")
+    if sc.trigger.rule == "predictor-rebase":
+        lines.append("note: predictor-rebase (input-error trigger, re-based records) is outside "
+                     "Theorem 1: these checks hold for its closed loop, its savings are measured, not proved")
     lines.extend(f"FAIL {f}" for f in rep.failures)
     lines.append("result: " + ("ok" if rep.ok else "refused"))
     return "\n".join(lines)

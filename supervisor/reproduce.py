@@ -10,6 +10,7 @@ from pathlib import Path
 from protocol.reference import Trace, consensus_error, simulate
 from protocol.scenario import Scenario, load
 from supervisor import figures
+from supervisor.disturbed import disturbed_section
 from supervisor.outputs import write_json
 
 # the paper's Table 1, events per agent
@@ -40,6 +41,8 @@ VARIANTS = (
             "predictor", init="neighbors"),
     Variant("predictor", "predictor, init relay (paper, exact initial predictor)", "predictor"),
     Variant("predictor-zoh", "predictor-zoh, init relay (ours: sampled-data twin)", "predictor-zoh"),
+    Variant("predictor-rebase", "predictor-rebase, init relay (ours: predictor-zoh's model, trigger on "
+            "|K e_i| / ||K||, records re-based at each event)", "predictor-rebase"),
     Variant("periodic", "periodic (every step, the ceiling)", "periodic"),
 )
 
@@ -50,7 +53,8 @@ def variant_scenario(base: Scenario, v: Variant) -> Scenario:
 
 def rounding_horizon(base: Scenario) -> dict:
     """When the decaying threshold meets floating-point noise under predictor-zoh."""
-    long = variant_scenario(base, VARIANTS[4]).replace(run={"T": LONG_T})
+    zoh = next(v for v in VARIANTS if v.key == "predictor-zoh")
+    long = variant_scenario(base, zoh).replace(run={"T": LONG_T})
     summary, trace = simulate(long)
     firsts = [s[0] * long.run.h for s in trace.event_steps if s]
     floor = long.replace(trigger={"c0": ROUNDING_C0})
@@ -71,10 +75,12 @@ def reproduce(out: Path, scenario_path: Path) -> Path:
     horizon = rounding_horizon(base)
     out.mkdir(parents=True, exist_ok=True)
     figs = _figures(out, base, results)
+    disturbed = disturbed_section(out, base, scenario_path)
     table = {v.key: {"label": v.label, **results[v.key][0]} for v in VARIANTS}
     write_json({"scenario": base.name, "variants": table, "rounding": horizon}, out / "table.json")
     report = out / "report.md"
-    report.write_text(_report(base, results, horizon, figs, time.perf_counter() - t_start))
+    report.write_text(_report(base, results, horizon, figs, time.perf_counter() - t_start)
+                      + disturbed)
     return report
 
 

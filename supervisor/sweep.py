@@ -32,7 +32,7 @@ from supervisor.scenarios import scenario_from_args
 
 DEFAULT_RULES = ("zero-input", "predictor", "predictor-zoh", "predictor-rebase")
 DEFAULT_LEVELS = (1.14, 1.26, 1.5)
-DEFAULT_C0 = (0.001, 0.0015, 0.0025, 0.004, 0.006, 0.01, 0.015, 0.025)
+DEFAULT_C0 = (0.0025, 0.004, 0.006, 0.01, 0.015, 0.025, 0.04, 0.06)
 FIELDS = ("rule", "c0", "c1", "alpha", "seed", "events", "rms_error", "final_error", "seconds")
 
 

@@ -107,3 +107,27 @@ def test_late_record_replayed_exactly_with_rebases_in_between(lateness):
     me.rebases.clear()
     assert np.abs(_from_scratch(me, theta0) - me.theta).max() > 1e-6
     me.rebases.update(kept)
+
+
+def test_check_says_the_rebase_is_outside_theorem_1():
+    from protocol.design import check, format_report
+
+    sc = load(SCENARIOS / "paper.toml")
+    assert "outside Theorem 1" in format_report(sc.with_rule(REBASE), check(sc.with_rule(REBASE)))
+    assert "outside Theorem 1" not in format_report(sc, check(sc))
+
+
+def test_trigger_with_several_inputs_uses_the_spectral_norm():
+    import dataclasses
+
+    sc = load(SCENARIOS / "paper.toml").with_rule(REBASE)
+    K = np.array([[-2.0, -1.0], [0.5, -3.0]])
+    sc = dataclasses.replace(sc, system=dataclasses.replace(sc.system, B=np.eye(2), K=K))
+    model = Model(sc)
+    _, svals, vt = np.linalg.svd(K)
+    # the direction K amplifies most is measured at its full length, the other one shrunk
+    assert model.trigger_error(vt[0]) == pytest.approx(1.0)
+    assert model.trigger_error(vt[1]) == pytest.approx(svals[1] / svals[0])
+    rng = np.random.default_rng(0)
+    for e in rng.standard_normal((50, 2)):
+        assert model.trigger_error(e) <= np.linalg.norm(e) * (1 + 1e-12)
