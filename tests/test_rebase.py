@@ -6,15 +6,15 @@ import pytest
 from protocol.core import AgentCore
 from protocol.matrices import block_of
 from protocol.model import Model
-from protocol.reference import run_handshake, simulate
+from protocol.reference import simulate
 from protocol.scenario import load
 from tests.conftest import SCENARIOS
-from tests.test_core import _fake, _run
+from tests.test_core import _fake, _receiver, _run
 
 REBASE = "predictor-rebase"
 
 
-@pytest.mark.parametrize("name", ["paper", "ring10"])
+@pytest.mark.parametrize("name", ["paper", "ring10", "unstable"])
 def test_noiseless_no_event_after_t0_and_final_error_of_predictor_zoh(name):
     sc = load(SCENARIOS / f"{name}.toml")
     rebase, tr = simulate(sc.with_rule(REBASE))
@@ -38,15 +38,7 @@ def test_trigger_measures_the_input_error():
 
 def _noisy_receiver(agent_id: int = 1, c0: float = 0.001):
     sc = load(SCENARIOS / "disturbed.toml").with_rule(REBASE).replace(trigger={"c0": c0, "c1": 1e-3})
-    model = Model(sc)
-    thetas, _ = run_handshake(model)
-    cores = [AgentCore(model, i + 1) for i in range(model.N)]
-    recs = [c.initial_record(t) for c, t in zip(cores, thetas)]
-    me = cores[agent_id - 1]
-    for r in recs:
-        me.receive_initial(r)
-    me.begin()
-    return me
+    return _receiver(sc, agent_id)
 
 
 def _step_until_event(me: AgentCore, limit: int = 500):
