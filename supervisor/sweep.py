@@ -124,12 +124,13 @@ def execute(sweep: Sweep, processes: int | None = None, progress: bool | None = 
 def _collect(results: Iterator[dict], total: int, show: bool) -> list[dict]:
     if not show:
         return list(results)
+    from rich.console import Console
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                                TimeElapsedColumn, TimeRemainingColumn)
 
     rows = []
     with Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TimeRemainingColumn(), transient=False) as bar:
+                  TimeRemainingColumn(), console=Console(stderr=True)) as bar:
         task = bar.add_task("runs", total=total)
         for row in results:
             rows.append(row)
@@ -239,6 +240,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def sweep_from_args(args: argparse.Namespace) -> Sweep:
     """The :class:`Sweep` the flags describe, each checked and named when wrong."""
+    if args.sigma is not None and not (np.isfinite(args.sigma) and args.sigma >= 0):
+        raise SweepError(f"--sigma: expected a disturbance intensity >= 0, found {args.sigma:g}")
+    if args.T is not None and not (np.isfinite(args.T) and args.T > 0):
+        raise SweepError(f"--T: expected a horizon > 0 s, found {args.T:g}")
     over = {k: v for k, v in (("sigma", args.sigma), ("T", args.T)) if v is not None}
     sc = resolve_gain(scenario_from_args(args.scenario, overrides={"run": over} if over else None))
     if over and abs(sc.run.steps * sc.run.h - sc.run.T) > 1e-9 * sc.run.T:

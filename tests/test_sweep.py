@@ -92,6 +92,8 @@ def test_cli_sweep_help_names_the_metric_and_bad_flags_are_named():
     assert res.returncode == 0 and "RMS of the consensus error" in res.stdout and "window" in res.stdout
     bad = etcnet("sweep", str(SCENARIOS / "paper.toml"), "--seeds", "x-2")
     assert bad.returncode == 2 and "--seeds" in bad.stderr
+    bad = etcnet("sweep", str(SCENARIOS / "paper.toml"), "--sigma", "-1")
+    assert bad.returncode == 2 and "--sigma" in bad.stderr
     bad = etcnet("sweep", str(SCENARIOS / "paper.toml"), "--window", "5,50")
     assert bad.returncode == 2 and "--window" in bad.stderr
 
