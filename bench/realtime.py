@@ -19,22 +19,14 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
-from protocol.generate import random_digraph
+from protocol.generate import random_scenario_text
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def random_scenario(N: int, T: float, seed: int = 1) -> str:
-    rng = np.random.default_rng(seed)
-    adj = random_digraph(N, rng)
-    lap = np.diag(adj.sum(1)) - adj
-    rows = ",\n  ".join("[" + ", ".join(f"{v:g}" for v in r) + "]" for r in lap)
-    x0 = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in rng.uniform(-1, 1, (N, 2)))
-    return (f'name = "random{N}"\n[system]\nA = [[0.0, 1.0], [-1.0, 0.0]]\nB = [[1.0], [1.0]]\n'
-            f"[graph]\nlaplacian = [\n  {rows}\n]\n[agents]\nx0 = [{x0}]\n"
-            f"[trigger]\nc1 = 0.6\nalpha = 0.05\n[run]\nh = 0.01\nT = {T}\n")
+    return random_scenario_text(N, T, seed)
 
 
 def paper(T: float) -> str:

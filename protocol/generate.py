@@ -26,3 +26,15 @@ def random_digraph(N: int, rng: np.random.Generator, p: float | None = None,
     for i in range(1, N):  # a random tree: i receives from an earlier agent
         adj[i, rng.integers(0, i)] = rng.uniform(*weights)
     return adj
+
+
+def random_scenario_text(N: int, T: float, seed: int = 1) -> str:
+    """A scenario file: the paper's oscillator on a random digraph of ``N`` agents, K designed."""
+    rng = np.random.default_rng(seed)
+    adj = random_digraph(N, rng)
+    lap = np.diag(adj.sum(1)) - adj
+    rows = ",\n  ".join("[" + ", ".join(f"{v:g}" for v in r) + "]" for r in lap)
+    x0 = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in rng.uniform(-1, 1, (N, 2)))
+    return (f'name = "random{N}"\n[system]\nA = [[0.0, 1.0], [-1.0, 0.0]]\nB = [[1.0], [1.0]]\n'
+            f"[graph]\nlaplacian = [\n  {rows}\n]\n[agents]\nx0 = [{x0}]\n"
+            f"[trigger]\nc1 = 0.6\nalpha = 0.05\n[run]\nh = 0.01\nT = {T}\n")

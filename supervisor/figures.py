@@ -11,41 +11,84 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-MAX_PANELS = 6
+MAX_PANELS = 6     # errors: one panel per agent up to this many, else the busiest and an envelope
+MAX_LINES = 10     # states: one line per agent up to this many, else a percentile band
+HIGHLIGHT = 3      # agents drawn over the band
 
 
-def states(t: np.ndarray, x: np.ndarray, path: Path, title: str = "State trajectories") -> Path:
-    """Paper Fig. 2: every component of every agent's state against time."""
-    n = x.shape[2]
+def busiest(event_steps: Sequence[Sequence[int]], k: int) -> list[int]:
+    """0-based indices of the ``k`` agents with the most events, most first (ties: lower id)."""
+    return sorted(range(len(event_steps)), key=lambda i: (-len(event_steps[i]), i))[:k]
+
+
+def states(t: np.ndarray, x: np.ndarray, path: Path, title: str = "State trajectories",
+           event_steps: Sequence[Sequence[int]] | None = None) -> Path:
+    """Paper Fig. 2: every component of every agent's state against time.
+
+    Beyond ``MAX_LINES`` agents each component is a band (5-95 and 25-75 percentiles over the
+    agents, and the median) with the ``HIGHLIGHT`` busiest agents drawn over it.
+    """
+    n, N = x.shape[2], x.shape[1]
     fig, axes = plt.subplots(n, 1, figsize=(7, 2.4 * n), sharex=True, squeeze=False)
+    few = N <= MAX_LINES
+    shown = range(N) if few else busiest(event_steps or [[]] * N, HIGHLIGHT)
     for k in range(n):
         ax = axes[k, 0]
-        for i in range(x.shape[1]):
+        if not few:
+            _band(ax, t, x[:, :, k])
+        for i in shown:
             ax.plot(t, x[:, i, k], lw=1, label=f"agent {i + 1}")
         ax.set_ylabel(f"$x_{{i{k + 1}}}$")
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(ncol=min(6, x.shape[1]), fontsize=7, loc="upper right")
+    axes[0, 0].legend(ncol=min(6, len(shown) + (0 if few else 3)), fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("t (s)")
-    fig.suptitle(title)
+    fig.suptitle(title if few else f"{title}:\n{N} agents as percentiles, the "
+                 f"{len(shown)} with most events drawn")
     return _save(fig, path)
+
+
+def _band(ax: plt.Axes, t: np.ndarray, y: np.ndarray) -> None:
+    """Percentile bands of ``y`` (steps, agents) over the agents."""
+    p = np.percentile(y, [5, 25, 50, 75, 95], axis=1)
+    ax.fill_between(t, p[0], p[4], color="0.85", label="5-95 %")
+    ax.fill_between(t, p[1], p[3], color="0.65", label="25-75 %")
+    ax.plot(t, p[2], color="k", lw=0.8, label="median")
 
 
 def errors(t: np.ndarray, enorm: np.ndarray, threshold: np.ndarray,
            event_steps: Sequence[Sequence[int]], path: Path,
            title: str = "Measurement error and threshold") -> Path:
-    """Paper Fig. 3: ``||e_i||`` against the threshold, events marked."""
-    N = min(enorm.shape[1], MAX_PANELS)
-    fig, axes = plt.subplots(N, 1, figsize=(7, 1.6 * N), sharex=True, squeeze=False)
-    for i in range(N):
-        ax = axes[i, 0]
+    """Paper Fig. 3: ``||e_i||`` against the threshold, events marked.
+
+    Beyond ``MAX_PANELS`` agents: the ``MAX_PANELS - 1`` agents with the most events, then one
+    panel of every agent (min-max band and median of ``||e_i||`` over the agents).
+    """
+    N = enorm.shape[1]
+    shown = list(range(N)) if N <= MAX_PANELS else busiest(event_steps, MAX_PANELS - 1)
+    rows = len(shown) + (N > MAX_PANELS)
+    fig, axes = plt.subplots(rows, 1, figsize=(7, 1.6 * rows), sharex=True, squeeze=False)
+    ylim = (max(1e-8, float(threshold.min()) / 100), float(threshold.max()) * 2)
+    for ax, i in zip(axes[:, 0], shown):
         # log scale: the threshold decays by orders of magnitude and e resets to 0 at events
         ax.semilogy(t, np.maximum(enorm[:, i], 1e-16), lw=0.8, label=r"$\|e_i\|$")
         ax.semilogy(t, threshold, "k--", lw=0.8, label="threshold")
         steps = np.asarray(event_steps[i], dtype=int)
         if steps.size:
             ax.semilogy(t[steps], enorm[steps, i], "r.", ms=3, label="event")
-        ax.set_ylim(max(1e-8, float(threshold.min()) / 100), float(threshold.max()) * 2)
-        ax.set_ylabel(f"agent {i + 1}")
+        ax.set_ylabel(f"agent {i + 1}" + ("" if N <= MAX_PANELS else f"\n{steps.size} ev"))
+    if N > MAX_PANELS:
+        ax = axes[-1, 0]
+        # e_i resets to 0 at every event, so the minimum is always near 0: show the upper part
+        p = np.percentile(np.maximum(enorm, 1e-16), [25, 50, 75], axis=1)
+        ax.fill_between(t, p[0], p[2], color="0.75", label="25-75 %")
+        ax.semilogy(t, p[1], "b", lw=0.8, label="median")
+        ax.semilogy(t, enorm.max(axis=1), "r", lw=0.5, label="max")
+        ax.semilogy(t, threshold, "k--", lw=0.8, label="threshold")
+        ax.set_ylabel(f"all {N}")
+        ax.legend(fontsize=7, loc="lower left", ncol=4)
+        title = f"{title}:\nthe {len(shown)} agents with most events, then all {N}"
+    for ax in axes[:, 0]:
+        ax.set_ylim(*ylim)
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="upper right", ncol=3)
     axes[-1, 0].set_xlabel("t (s)")

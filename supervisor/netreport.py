@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -89,6 +91,8 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
     net["scale"] = opts.scale
     net["run_id"] = opts.run_id
     net["scenario"], net["rule"], net["init"] = sc.name, sc.trigger.rule, sc.init
+    # the wall instants that put log lines and telemetry on the sim clock (run.mcap, replay)
+    net["t0"], net["log_wall0"] = p.t0, rec.wall_start
     complete = x is not None and net["final_step"] == sc.run.steps
     if complete:
         net["events_equal_reference"] = net["events"] == ref["events"]
@@ -99,9 +103,12 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
         net["settle_time"] = settle_time(consensus_error(x), sc.run.h)
         net["settle_time_reference"] = settle_time(consensus_error(trace.x), sc.run.h)
     write_json(net, opts.out / "summary.json")
+    write_agent_table(net, opts.out / AGENTS_CSV)
     figs = _figures(sc, opts, x, e, steps, trace) if x is not None else {}
     (opts.out / "report.md").write_text(_report(sc, net, figs))
-    rec.log(f"events {net['events']} (reference {ref['events']}); final consensus error "
+    many = sc.N > COLLAPSE_ABOVE  # totals only: a list of 100 counts is no log line
+    rec.log(f"events {net['events_total'] if many else net['events']} (reference "
+            f"{ref['events_total'] if many else ref['events']}); final consensus error "
             f"{net['consensus_error_final']} (reference {ref['consensus_error_final']:.6e}); "
             f"late {sum(v or 0 for v in net['late_records'])}, overruns "
             f"{sum(v or 0 for v in net['overruns'])}, lost {net['agents_lost']}")
@@ -115,7 +122,7 @@ def _figures(sc, opts, x, e, event_steps, trace) -> dict:
     thr = tr.c0 + tr.c1 * np.exp(-tr.alpha * t)
     steps = [[s for s in st if s < x.shape[0]] for st in event_steps]
     return {
-        "states": figures.states(t, x, out / "states.png", "State trajectories (network)"),
+        "states": figures.states(t, x, out / "states.png", "State trajectories (network)", steps),
         "errors": figures.errors(t, e, thr, steps, out / "errors.png",
                                  r"$\|e_i\|$ and threshold (network)"),
         "raster": figures.raster([[s * h for s in st] for st in steps], sc.run.T, out / "raster.png"),
@@ -129,6 +136,61 @@ def _fmt(v, spec: str = "") -> str:
     if v is None:
         return "n/a"
     return format(v, spec) if spec else str(v)
+
+
+AGENTS_CSV = "agents.csv"
+AGENT_COLUMNS = ("agent", "events", "reference", "min inter-event (s)", "bytes sent", "late", "gaps",
+                 "refetched", "overruns", "rejected", "clock offset (ms)", "status")
+COLLAPSE_ABOVE = 20  # agents; beyond, the report shows the worst and best SHOWN each
+SHOWN = 5
+
+
+def agent_rows(net: dict) -> list[list[str]]:
+    """One row of ``AGENT_COLUMNS`` per agent, as the report and ``agents.csv`` show it."""
+    rows = []
+    for i in range(len(net["events"])):
+        status = "lost" if (i + 1) in net["agents_lost"] else "ok"
+        clock = net["clocks"].get(str(i + 1))
+        offset = f"{clock['offset'] * 1e3:+.3f} +- {clock['rtt'] * 5e2:.3f}" if clock else "n/a"
+        rows.append([str(i + 1), str(net["events"][i]), str(net["reference"]["events"][i]),
+                     _fmt(net["min_inter_event"][i], ".2f"), _fmt(net["bytes"][i]),
+                     _fmt(net["late_records"][i]), str(net["gaps"][i]), str(net["refetched"][i]),
+                     _fmt(net["overruns"][i]),
+                     str(sum((net["rejected_per_agent"][i] or {}).values())), offset, status])
+    return rows
+
+
+def worst_first(net: dict) -> list[int]:
+    """0-based agents ordered worst first: lost, then the most trouble, then the most events."""
+    def key(i: int) -> tuple:
+        trouble = sum(v or 0 for v in (net["late_records"][i], net["overruns"][i], net["gaps"][i]))
+        trouble += sum((net["rejected_per_agent"][i] or {}).values())
+        return (-((i + 1) in net["agents_lost"]), -trouble, -net["events"][i], i)
+    return sorted(range(len(net["events"])), key=key)
+
+
+def write_agent_table(net: dict, path: Path) -> Path:
+    """The full per-agent table as CSV (the report collapses it beyond COLLAPSE_ABOVE agents)."""
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(AGENT_COLUMNS)
+        w.writerows(agent_rows(net))
+    return path
+
+
+def _agent_table(net: dict) -> list[str]:
+    rows = agent_rows(net)
+    lines = ["| " + " | ".join(AGENT_COLUMNS) + " |", "|" + "---|" * len(AGENT_COLUMNS)]
+    if len(rows) <= COLLAPSE_ABOVE:
+        return lines + ["| " + " | ".join(r) + " |" for r in rows]
+    order = worst_first(net)
+    skipped = len(rows) - 2 * SHOWN
+    gap = [f"{skipped} more"] + [""] * (len(AGENT_COLUMNS) - 1)
+    body = [rows[i] for i in order[:SHOWN]] + [gap] + [rows[i] for i in order[-SHOWN:]]
+    return ([f"The {SHOWN} worst agents (lost, then most late records, overruns, gaps and "
+             f"rejections, then most events) and the {SHOWN} best of {len(rows)}; every agent "
+             f"is in [{AGENTS_CSV}]({AGENTS_CSV}).", ""] + lines
+            + ["| " + " | ".join(r) + " |" for r in body])
 
 
 def _report(sc: Scenario, net: dict, figs: dict) -> str:
@@ -154,18 +216,7 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
                   f"{_fmt(r['first_record_after_s'], '.3f')} s{coast}."]
     if net["agents_lost"]:
         lines += ["", f"**Agents lost** (liveliness gone before their summary): {net['agents_lost']}."]
-    lines += ["", "| agent | events | reference | min inter-event (s) | bytes sent | late | gaps | "
-              "refetched | overruns | rejected | clock offset (ms) | status |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for i in range(sc.N):
-        status = "lost" if (i + 1) in net["agents_lost"] else "ok"
-        clock = net["clocks"].get(str(i + 1))
-        offset = f"{clock['offset'] * 1e3:+.3f} +- {clock['rtt'] * 5e2:.3f}" if clock else "n/a"
-        lines.append(f"| {i + 1} | {net['events'][i]} | {ref['events'][i]} | "
-                     f"{_fmt(net['min_inter_event'][i], '.2f')} | {_fmt(net['bytes'][i])} | "
-                     f"{_fmt(net['late_records'][i])} | {net['gaps'][i]} | {net['refetched'][i]} | "
-                     f"{_fmt(net['overruns'][i])} | "
-                     f"{sum((net['rejected_per_agent'][i] or {}).values())} | {offset} | {status} |")
+    lines += [""] + _agent_table(net)
     lines += ["", f"- events after t = 0: network {net['events_total']}, reference {ref['events_total']}; "
               f"messages {net['messages']} (t = 0 included), handshake {net['handshake_messages']}",
               f"- final consensus error `||delta(T)||`: network "

@@ -16,6 +16,7 @@ class Recorder:
         self.out = out
         self._files: dict[str, IO[str]] = {}
         self.t_start = time.monotonic()
+        self.wall_start = time.time()  # log.txt stamps are seconds after this wall instant
 
     def _file(self, name: str) -> IO[str]:
         if name not in self._files:
