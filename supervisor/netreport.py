@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import shutil
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,7 +20,7 @@ if TYPE_CHECKING:
     from supervisor.run import Progress, RunOptions
 
 
-def _states(sc: Scenario, summaries: dict[int, dict]) -> tuple[np.ndarray | None, np.ndarray | None]:
+def common_states(sc: Scenario, summaries: dict[int, dict]) -> tuple[np.ndarray | None, np.ndarray | None]:
     """(steps+1, N, n) plant states and (steps+1, N) ``||e_i||`` up to the last common step."""
     if len(summaries) < sc.N:
         return None, None
@@ -34,7 +36,7 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
     ids = range(1, sc.N + 1)
     sm = p.summaries
     steps = [sm[i]["event_steps"] if i in sm else sorted(p.events_seen.get(i, [])) for i in ids]
-    x, e = _states(sc, sm)
+    x, e = common_states(sc, sm)
     hs = sum(sm[i]["sent"]["handshake"] for i in sm)
     out = summarize(steps, sc.run.h, x[-1] if x is not None else np.full((sc.N, sc.n), np.nan), hs)
     if x is None:
@@ -104,6 +106,9 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
         net["settle_time_reference"] = settle_time(consensus_error(trace.x), sc.run.h)
     write_json(net, opts.out / "summary.json")
     write_agent_table(net, opts.out / AGENTS_CSV)
+    scenario_copy = opts.out / "scenario.toml"  # what replay and run.mcap re-read
+    if not scenario_copy.exists():
+        shutil.copyfile(opts.scenario_path, scenario_copy)
     figs = _figures(sc, opts, x, e, steps, trace) if x is not None else {}
     (opts.out / "report.md").write_text(_report(sc, net, figs))
     many = sc.N > COLLAPSE_ABOVE  # totals only: a list of 100 counts is no log line
@@ -112,7 +117,20 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
             f"{net['consensus_error_final']} (reference {ref['consensus_error_final']:.6e}); "
             f"late {sum(v or 0 for v in net['late_records'])}, overruns "
             f"{sum(v or 0 for v in net['overruns'])}, lost {net['agents_lost']}")
+    _recording(opts.out, rec)
     return net
+
+
+def _recording(out: Path, rec: Recorder) -> None:
+    from supervisor.recording import write_mcap  # it reads the folder back through this module
+
+    try:
+        began = time.perf_counter()
+        path = write_mcap(out)
+        rec.log(f"wrote {path.name} ({path.stat().st_size / 1e6:.1f} MB) in "
+                f"{time.perf_counter() - began:.1f} s", echo=False)
+    except Exception as exc:  # the report is written; a failed recording must not hide it
+        rec.log(f"run.mcap not written: {type(exc).__name__}: {exc}")
 
 
 def _figures(sc, opts, x, e, event_steps, trace) -> dict:

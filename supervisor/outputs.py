@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
 
+from protocol.errors import EtcnetError
 from protocol.reference import Trace, consensus_error
+
+# files that mark a folder as etcnet's output (a run's, a replay's or reproduce's)
+OUTPUT_MARKS = ("summary.json", "log.txt", "report.md", "events.jsonl", "table.json")
 
 
 def write_trace(trace: Trace, out: Path) -> list[Path]:
@@ -38,3 +43,26 @@ def write_json(obj: dict, path: Path) -> None:
     """Pretty JSON with a trailing newline."""
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(obj, indent=2) + "\n")
+
+
+def fresh_folder(out: Path, overwrite: bool, flag: str = "--out") -> Path:
+    """Make sure ``out`` is a folder to write a new run into.
+
+    Writing over an old run mixes the two (``events.jsonl`` and ``log.txt`` are appended to), so
+    a folder that holds anything is refused; ``overwrite`` empties it first, but only if it
+    holds etcnet output (never a folder of something else).
+    """
+    if out.exists() and not out.is_dir():
+        raise EtcnetError(f"{flag} {out}: exists and is not a folder")
+    if not out.exists() or not any(out.iterdir()):
+        out.mkdir(parents=True, exist_ok=True)
+        return out
+    if not overwrite:
+        raise EtcnetError(f"{flag} {out}: the folder already holds files (an earlier run?); "
+                          "choose a new folder, or pass --overwrite to replace that run")
+    if not any((out / m).exists() for m in OUTPUT_MARKS):
+        raise EtcnetError(f"{flag} {out}: --overwrite empties only a folder of etcnet output "
+                          f"(one of {', '.join(OUTPUT_MARKS)}); this one holds something else")
+    shutil.rmtree(out)
+    out.mkdir(parents=True)
+    return out

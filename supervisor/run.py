@@ -253,7 +253,7 @@ class Supervisor:
                     self.restarter.on_record(ev.agent)
                 self.rec.jsonl("events.jsonl", {"agent": ev.agent, "seq": ev.seq, "step": ev.step,
                                                 "t": ev.step * self.sc.run.h, "x": ev.x,
-                                                "wall": time.time()})
+                                                "theta": ev.theta, "wall": time.time()})
 
     def _on_status(self, sample: zenoh.Sample) -> None:
         parsed = keys.parse_agent_key(str(sample.key_expr))
@@ -264,7 +264,7 @@ class Supervisor:
             self.p.ready[msg.agent] = msg.data
         elif msg.kind == "telemetry":
             self.view.update(msg.agent, msg.data)
-            self.rec.jsonl("telemetry.jsonl", {"agent": msg.agent, **msg.data})
+            self.rec.jsonl("telemetry.jsonl", {"agent": msg.agent, **msg.data, "wall": time.time()})
         else:
             self.p.summaries[msg.agent] = msg.data
             self.rec.jsonl("agent_summaries.jsonl", {"agent": msg.agent, **msg.data})

@@ -13,6 +13,8 @@ import zenoh
 from protocol.errors import ScenarioError
 from protocol.netconfig import SUPERVISOR_USER, tls
 from protocol.scenario import INITS, RULES
+from supervisor.foxglove_live import add_foxglove_flag, start_live
+from supervisor.outputs import fresh_folder
 from supervisor.run import RunOptions, Supervisor
 from supervisor.scenarios import scenario_from_args
 from supervisor.secrets import Secrets, load_secrets, make_secrets
@@ -23,7 +25,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="default: scenarios/paper.toml")
     p.add_argument("--rule", choices=RULES)
     p.add_argument("--init", choices=INITS)
-    p.add_argument("--out", help="run folder (default runs/<time>-<scenario>-<rule>)")
+    p.add_argument("--out", help="run folder (default runs/<time>-<scenario>-<rule>); an existing "
+                   "one is refused unless --overwrite")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run in an existing --out folder")
+    add_foxglove_flag(p)
     p.add_argument("--scale", type=float, help="sim seconds per wall second (default: run.scale)")
     p.add_argument("--external", action="store_true", help="wait for N agents started elsewhere")
     p.add_argument("--run-id", help="run id (default: random); external agents need it")
@@ -77,6 +83,7 @@ def main(args: argparse.Namespace) -> int:
         listen = args.listen or [f"tcp/127.0.0.1:{free_port()}"]
         endpoint = listen[0].replace("0.0.0.0", "127.0.0.1")
         mode = args.mode or "router"
+    fresh_folder(out, args.overwrite)
     extra, creds = _security(args, out, sc.N, embedded=not args.connect)
     conf = make_config(mode, args.connect, listen, args.config, args.cfg, extra)
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
@@ -86,11 +93,15 @@ def main(args: argparse.Namespace) -> int:
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
         sup = Supervisor(session, sc, opts)
-        sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale {scale:g}, "
-                    f"{mode} session on {endpoint}; folder {out}")
+        live = None
         try:
+            live = start_live(args.foxglove, sup.view, sup.rec)
+            sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale "
+                        f"{scale:g}, {mode} session on {endpoint}; folder {out}")
             summary = sup.execute()
         finally:
+            if live is not None:
+                live.close()
             sup.close()
     print(f"wrote {out / 'report.md'}")
     if summary.get("refused"):
