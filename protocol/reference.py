@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -95,8 +96,11 @@ class Reference:
         self.scenario = self.model.scenario
         self.latency = latency
 
-    def run(self) -> tuple[dict, Trace]:
-        """Run to the horizon; return the summary dict and the trace."""
+    def run(self, progress: Callable[[int], None] | None = None) -> tuple[dict, Trace]:
+        """Run to the horizon; return the summary dict and the trace.
+
+        ``progress``, if given, is called with 1 after every step (a progress bar's advance).
+        """
         sc, model = self.scenario, self.model
         N, n, S = model.N, model.n, sc.run.steps
         cores = [AgentCore(model, i + 1) for i in range(N)]
@@ -124,6 +128,8 @@ class Reference:
                 x[s, i] = c.x
                 en[s, i] = c.error_norm
             thr[s] = cores[0].threshold
+            if progress is not None:
+                progress(1)
         steps = [c.counters.event_steps for c in cores]
         summary = summarize(steps, sc.run.h, x[S], hs_msgs)
         summary["late_records"] = [c.counters.late for c in cores]
@@ -137,6 +143,7 @@ class Reference:
             cores[i].receive(rec)
 
 
-def simulate(scenario: Scenario, latency: int = 0) -> tuple[dict, Trace]:
-    """Shorthand for ``Reference(scenario, latency).run()``."""
-    return Reference(scenario, latency).run()
+def simulate(scenario: Scenario, latency: int = 0,
+             progress: Callable[[int], None] | None = None) -> tuple[dict, Trace]:
+    """Shorthand for ``Reference(scenario, latency).run(progress)``."""
+    return Reference(scenario, latency).run(progress)

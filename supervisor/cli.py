@@ -15,6 +15,9 @@ from protocol.errors import EtcnetError, TheoryError
 from protocol.flags import add_zenoh_flags
 from protocol.scenario import INITS, RULES, load
 
+LONG_SIMULATION = 50_000  # agent-steps beyond which simulate draws a progress bar
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     sc = load(args.scenario)
     rep = check(sc)
@@ -26,8 +29,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from protocol.reference import simulate
     from supervisor.outputs import write_json, write_trace
 
+    from supervisor.progress import progress_bar
+
     sc = scenario_from_args(args.scenario, args.rule, args.init, args.force)
-    summary, trace = simulate(sc)
+    # a bar only for long simulations (the paper's example takes a tenth of a second)
+    with progress_bar(sc.run.steps, f"simulate {sc.name} (N = {sc.N})",
+                      show=sc.N * sc.run.steps >= LONG_SIMULATION) as advance:
+        summary, trace = simulate(sc, progress=advance)
     summary = {"scenario": sc.name, "rule": sc.trigger.rule, "init": sc.init, **summary}
     if args.out:
         out = Path(args.out)
@@ -43,11 +51,28 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    import time
+
+    from supervisor.outputs import fresh_folder
     from supervisor.reproduce import reproduce
 
-    report = reproduce(Path(args.out), Path(args.scenario) if args.scenario else PAPER)
+    out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S-reproduce")
+    fresh_folder(out, args.overwrite)
+    report = reproduce(out, Path(args.scenario) if args.scenario else PAPER)
     print(f"wrote {report}")
     return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from supervisor.replay import main as replay_main
+
+    return replay_main(args)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from supervisor.compare import main as compare_main
+
+    return compare_main(args)
 
 
 def cmd_agent(args: argparse.Namespace, rest: Sequence[str]) -> int:
@@ -87,7 +112,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
     r = sub.add_parser("reproduce", help="the paper's example: table, figures, report")
-    r.add_argument("--out", default="docs/reproduce")
+    r.add_argument("--out", help="folder (default: a new runs/<time>-reproduce; the tracked "
+                   "copy is docs/reproduce, rewritten with --out docs/reproduce --overwrite)")
+    r.add_argument("--overwrite", action="store_true", help="replace what --out holds")
     r.add_argument("--scenario", help="default: scenarios/paper.toml")
     sub.add_parser("agent", help="one agent process (same as python -m agent)", add_help=False)
     run = sub.add_parser("run", help="run N agent processes over Zenoh and report")
@@ -100,6 +127,21 @@ def parser() -> argparse.ArgumentParser:
     ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
                     "credentials in DIR (made if missing, with --agents) and apply the ACL")
     ro.add_argument("--agents", type=int, metavar="N", help="agents to make credentials for")
+    rp = sub.add_parser("replay", help="re-render a run folder or its run.mcap: dashboard, "
+                        "report, figures, Foxglove")
+    rp.add_argument("run", help="a run folder, or its run.mcap")
+    rp.add_argument("--out", help="folder for the re-rendered run (default RUN/replay)")
+    rp.add_argument("--overwrite", action="store_true", help="replace an earlier replay in --out")
+    rp.add_argument("--speed", type=float, default=0.0, metavar="S",
+                    help="sim seconds per wall second for the dashboard (default 0: no waiting)")
+    from supervisor.foxglove_live import add_foxglove_flag
+
+    add_foxglove_flag(rp)
+    cp = sub.add_parser("compare", help="two runs side by side: events, errors, settle times")
+    cp.add_argument("run_a", metavar="RUN_A")
+    cp.add_argument("run_b", metavar="RUN_B")
+    cp.add_argument("--figure", default="compare.png",
+                    help="the overlay of both consensus errors (default compare.png)")
     dp = sub.add_parser("delay-proxy", help="a TCP proxy that delays every byte (tc netem stand-in)")
     from supervisor.delayproxy import add_arguments as proxy_arguments
 
@@ -113,7 +155,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cmd_agent(argparse.Namespace(), argv[1:])
     args = parser().parse_args(argv)
     handlers = {"check": cmd_check, "simulate": cmd_simulate, "reproduce": cmd_reproduce,
-                "run": cmd_run, "router": cmd_router, "delay-proxy": cmd_delay_proxy}
+                "run": cmd_run, "router": cmd_router, "delay-proxy": cmd_delay_proxy,
+                "replay": cmd_replay, "compare": cmd_compare}
     try:
         return handlers[args.cmd](args)
     except TheoryError as exc:

@@ -11,6 +11,7 @@ from protocol.reference import Trace, consensus_error, simulate
 from protocol.scenario import Scenario, load
 from supervisor import figures
 from supervisor.outputs import write_json
+from supervisor.progress import Advance, progress_bar
 
 # the paper's Table 1, events per agent
 PAPER_TABLE = {"ref20 (Zhu et al. 2014)": [25, 12, 19, 12, 12, 11],
@@ -48,13 +49,13 @@ def variant_scenario(base: Scenario, v: Variant) -> Scenario:
     return base.with_rule(v.rule).replace(init=v.init, trigger={"c0": v.c0})
 
 
-def rounding_horizon(base: Scenario) -> dict:
+def rounding_horizon(base: Scenario, progress: Advance | None = None) -> dict:
     """When the decaying threshold meets floating-point noise under predictor-zoh."""
     long = variant_scenario(base, VARIANTS[4]).replace(run={"T": LONG_T})
-    summary, trace = simulate(long)
+    summary, trace = simulate(long, progress=progress)
     firsts = [s[0] * long.run.h for s in trace.event_steps if s]
     floor = long.replace(trigger={"c0": ROUNDING_C0})
-    floored, ftrace = simulate(floor)
+    floored, ftrace = simulate(floor, progress=progress)
     return {"T": LONG_T, "first_event_t": min(firsts) if firsts else None,
             "events_c0_0": summary["events_total"],
             "max_error_before_first": float(ftrace.error_norm.max()),
@@ -66,9 +67,11 @@ def reproduce(out: Path, scenario_path: Path) -> Path:
     t_start = time.perf_counter()
     base = load(scenario_path)
     results: dict[str, tuple[dict, Trace]] = {}
-    for v in VARIANTS:
-        results[v.key] = simulate(variant_scenario(base, v))
-    horizon = rounding_horizon(base)
+    steps = base.run.steps * len(VARIANTS) + 2 * round(LONG_T / base.run.h)
+    with progress_bar(steps, "reproduce: every rule, then the long horizon") as advance:
+        for v in VARIANTS:
+            results[v.key] = simulate(variant_scenario(base, v), progress=advance)
+        horizon = rounding_horizon(base, advance)
     out.mkdir(parents=True, exist_ok=True)
     figs = _figures(out, base, results)
     table = {v.key: {"label": v.label, **results[v.key][0]} for v in VARIANTS}
@@ -111,7 +114,8 @@ def _report(base: Scenario, results: dict, horizon: dict, figs: dict[str, Path],
     tot = ["total"] + [str(results[v.key][0]["events_total"]) for v in VARIANTS]
     tot += [str(sum(c)) for c in PAPER_TABLE.values()]
     lines.append("| " + " | ".join(tot) + " |")
-    err = ["`||delta(T)||`"] + [f"{results[v.key][0]['consensus_error_final']:.2e}" for v in VARIANTS]
+    # no pipes in a table cell: "||delta||" would split the row in every Markdown renderer
+    err = ["final ‖δ(T)‖"] + [f"{results[v.key][0]['consensus_error_final']:.2e}" for v in VARIANTS]
     lines.append("| " + " | ".join(err + ["n/a"] * len(PAPER_TABLE)) + " |")
     lines += ["", "Columns:", ""] + [f"- `{v.key}`: {v.label}." for v in VARIANTS]
     lines += [f"- `{k}`: the paper's Table 1 column." for k in PAPER_TABLE]

@@ -1,0 +1,107 @@
+"""``etcnet replay RUN``: a finished run again, from its folder or its ``run.mcap``.
+
+The dashboard is played from ``telemetry.jsonl`` at a chosen speed (sim seconds per wall second;
+0: as fast as it can), optionally into Foxglove live, then the report, figures, ``summary.json``
+and ``run.mcap`` are made again from the agents' summaries by the same code as ``etcnet run``
+(``write_outputs``), into a new folder (default ``RUN/replay``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import time
+from pathlib import Path
+
+from supervisor.dashboard import Dashboard, View
+from supervisor.foxglove_live import LiveServer
+from supervisor.outputs import fresh_folder
+from supervisor.recorder import Recorder
+from supervisor.recording import extract, messages
+from supervisor.runfolder import FILES, RunFolder, load_run
+from supervisor.topics import Message
+
+REPLAY_LOG = "replay.log"
+
+
+def main(args: argparse.Namespace) -> int:
+    src = Path(args.run)
+    base = src if src.is_dir() else src.parent
+    out = fresh_folder(Path(args.out) if args.out else base / "replay", args.overwrite)
+    if src.is_dir():
+        for name in FILES:
+            if (src / name).exists():
+                shutil.copyfile(src / name, out / name)
+    else:
+        extract(src, out)
+    run = load_run(out)
+    rec = Recorder(out, log_name=REPLAY_LOG)
+    live = None
+    try:
+        if args.foxglove is not None:
+            live = LiveServer(View(run.scenario.N, run.h, run.scenario.run.T), args.foxglove)
+            print(f"foxglove: serving ws://127.0.0.1:{live.port}", flush=True)
+        play(run, args.speed, rec, live)
+        net = rerender(run, rec)
+    finally:
+        if live is not None:
+            live.close()
+        rec.close()
+    print(f"wrote {out / 'report.md'}: events {net['events_total']}, final consensus error "
+          f"{net['consensus_error_final']}, settle time {net.get('settle_time')}")
+    return 0
+
+
+def play(run: RunFolder, speed: float, rec: Recorder, live: LiveServer | None) -> None:
+    """The dashboard (and the Foxglove messages) of ``run`` in sim-time order, paced by ``speed``."""
+    sc = run.scenario
+    wall = [run.wall_at(0)]
+    view = live.view if live is not None else View(sc.N, run.h, sc.run.T)
+    view.clock = lambda: wall[0]  # the run's own wall time, not the replay's
+    view.alive.update(range(1, sc.N + 1))
+    timeline: list[tuple[int, int, Message | dict]] = [
+        (round(r["step"] * run.h * 1e9), 0, r) for r in run.telemetry]
+    if live is not None:
+        timeline += [(m.log_time, 1, m) for m in messages(run)]
+    timeline.sort(key=lambda item: item[:2])
+    began, next_line = time.monotonic(), 0.0
+    every = max(speed, 1.0)  # a line per second of sim time, or per wall second when paced
+    with Dashboard(view) as dash:
+        for ns, kind, item in timeline:
+            t = ns / 1e9
+            if speed > 0:
+                time.sleep(max(0.0, began + t / speed - time.monotonic()))
+            if kind == 0:
+                wall[0] = item.get("wall", run.wall_at(item["step"]))
+                view.update(item["agent"], item)
+            else:
+                live.send(item)
+            if t >= next_line:
+                rec.dashboard(dash.refresh())
+                next_line = t + every
+        view.alive -= set(run.summary.get("agents_lost", []))
+        rec.dashboard(dash.refresh())
+
+
+def rerender(run: RunFolder, rec: Recorder) -> dict:
+    """Summary, figures, report and ``run.mcap`` again, with the code of ``etcnet run``."""
+    from supervisor.netreport import write_outputs
+    from supervisor.run import Progress, RunOptions
+
+    s = run.summary
+    p = Progress(summaries=run.summaries, t0=s.get("t0"), interrupted=s["interrupted"],
+                 refused=s["refused"], lost={a: 0.0 for a in s["agents_lost"]},
+                 clocks={int(k): v for k, v in s["clocks"].items()},
+                 outages=[[o["start"], o["end"]] for o in s["router_outages"]])
+    p.joined.update(run.summaries)
+    for r in run.events:
+        if r["step"] > 0:
+            p.events_seen.setdefault(r["agent"], []).append(r["step"])
+    # restarts as the run saw them, relative to the death (died = 0)
+    p.restarts = [{"agent": r["agent"], "died": 0.0, "died_sim": r["died_sim"],
+                   "respawned": r["restarted_after_s"], "back": r["back_after_s"],
+                   "first_record": r["first_record_after_s"]} for r in s["restarts"]]
+    opts = RunOptions(str(run.path / "scenario.toml"), run.path, s["scale"], run_id=s["run_id"])
+    # log.txt is the run's: its stamps count from the run's recorder, not this one
+    rec.wall_start = s.get("log_wall0") or rec.wall_start
+    return write_outputs(run.scenario, opts, p, s["rejected_at_supervisor"], rec)
