@@ -27,6 +27,7 @@ KEEP_STEPS = 256     # telemetry instants kept while waiting for a lagging agent
 BAR = 10
 LINE_MAX = 160       # a plain line stays under this many characters
 COUNTERS = ("events", "late", "gaps", "refetched", "overruns", "rejected")
+HEADERS = ("events", "late", "gaps", "refetch", "overrun", "reject")  # fit 80 columns
 
 
 @dataclass
@@ -125,17 +126,17 @@ class View:
         ids = range(1, self.N + 1)
         if self.N <= COLLAPSE_ABOVE:
             return list(ids)
-        picked: list[int] = []
+        # agents not alive first (they matter most), then the worst of each kind
+        picked = [i for i in ids if i not in self.alive and self.step][:MAX_ROWS // 2]
         for c in ("overruns", "late", "rejected", "events"):
             picked += [i for i in self.worst(c) if i not in picked]
-        picked += [i for i in ids if i not in self.alive and self.step and i not in picked]
         return sorted(picked[:MAX_ROWS])
 
     def table(self) -> Group:
         err = self.error_text()
         t = Table(title=Text(f"etcnet  alive {len(self.alive)}/{self.N}  {err}"),
                   caption=Text(self.progress()))
-        for col in ("agent", "alive", "step") + COUNTERS:
+        for col in ("agent", "alive", "step") + HEADERS:
             t.add_column(col, justify="right")
         for i in self.rows():
             t.add_row(str(i), "yes" if i in self.alive else "NO", str(self.step.get(i, "-")),
@@ -143,7 +144,7 @@ class View:
         if self.N > COLLAPSE_ABOVE:
             steps = list(self.step.values()) or [0]
             t.add_section()
-            t.add_row(f"all {self.N}", f"{len(self.alive)}", f"{min(steps)}-{max(steps)}",
+            t.add_row(f"all {self.N}", f"{len(self.alive)}", f">={min(steps)}",
                       *(str(sum(self.counts[c].values())) for c in COUNTERS))
             note = (f"{self.spread()} min/med/max; rows: most overruns, late, rejected, "
                     f"events ({K_WORST} each), any not alive")

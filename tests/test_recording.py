@@ -1,0 +1,162 @@
+"""run.mcap, the live Foxglove server, replay and compare, on a real network run of the paper."""
+
+import asyncio
+import json
+import re
+import struct
+import subprocess
+import sys
+from collections import Counter
+
+import pytest
+
+from tests.conftest import REPO, SCENARIOS, etcnet, lines
+
+pytestmark = pytest.mark.slow
+
+SUBPROTOCOL = "foxglove.sdk.v1"  # what the SDK's server (foxglove-sdk 0.30) accepts
+
+
+async def _watch_foxglove(port: int, topics: set[str], timeout: float = 30.0) -> dict:
+    """A plain websocket client: server info, advertised channels, one message of each topic."""
+    import websockets
+
+    seen: dict = {"info": None, "channels": {}, "data": {}}
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL]) as ws:
+        async def loop():
+            subscribed: dict[int, str] = {}
+            while set(seen["data"]) != topics:
+                msg = await ws.recv()
+                if isinstance(msg, bytes):
+                    assert msg[0] == 1  # message data: opcode, subscription id, log time, payload
+                    sub, log_time = struct.unpack_from("<IQ", msg, 1)
+                    seen["data"].setdefault(subscribed[sub], (log_time, json.loads(msg[13:])))
+                    continue
+                op = json.loads(msg)
+                if op["op"] == "serverInfo":
+                    seen["info"] = op
+                elif op["op"] == "advertise":
+                    new = []
+                    for ch in op["channels"]:
+                        seen["channels"][ch["topic"]] = ch
+                        if ch["topic"] in topics:
+                            subscribed[ch["id"]] = ch["topic"]
+                            new.append({"id": ch["id"], "channelId": ch["id"]})
+                    if new:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+        await asyncio.wait_for(loop(), timeout)
+    return seen
+
+
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory):
+    """The paper at scale 4 with --foxglove 0, watched by a websocket client while it runs."""
+    out = tmp_path_factory.mktemp("rec") / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
+                             "--scale", "4", "--out", str(out), "--foxglove", "0"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        port = None
+        for line in proc.stdout:
+            m = re.search(r"foxglove: serving ws://127\.0\.0\.1:(\d+)", line)
+            if m:
+                port = int(m.group(1))
+                break
+        assert port, "no foxglove line"
+        seen = asyncio.run(_watch_foxglove(port, {"/network/consensus", "/agent/1/state",
+                                                  "/agent/3/counters"}))
+        rest = proc.stdout.read()
+        assert proc.wait(timeout=120) == 0, rest
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return out, json.loads((out / "summary.json").read_text()), seen
+
+
+def test_foxglove_live_server_serves_the_run(live_run):
+    out, summary, seen = live_run
+    assert seen["info"]["name"] == "etcnet"
+    ch = seen["channels"]["/network/consensus"]
+    assert ch["encoding"] == "json" and ch["schemaName"] == "etcnet.ConsensusError"
+    assert "error" in json.loads(ch["schema"])["properties"]
+    assert {"/agent/1/state", "/agent/3/counters"} <= set(seen["channels"])
+    log_time, msg = seen["data"]["/network/consensus"]
+    assert log_time == round(msg["t"] * 1e9) and msg["error"] > 0 and msg["wall"] > 1e9
+    _, state = seen["data"]["/agent/1/state"]
+    assert state["agent"] == 1 and len(state["x"]) == 2 and state["threshold"] > 0
+    assert seen["data"]["/agent/3/counters"][1]["agent"] == 3
+
+
+def _read_mcap(path):
+    from mcap.reader import make_reader
+
+    count, first = Counter(), {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            count[channel.topic] += 1
+            first.setdefault(channel.topic, (schema, channel, message))
+            if channel.topic == "/network/consensus":
+                first.setdefault("consensus_steps", set()).add(json.loads(message.data)["step"])
+        attachments = {a.name for a in make_reader(open(path, "rb")).iter_attachments()}
+    return count, first, attachments
+
+
+def test_run_mcap_counts_match_the_summary(live_run):
+    out, summary, _ = live_run
+    count, first, attachments = _read_mcap(out / "run.mcap")
+    for i, n in enumerate(summary["events"], start=1):
+        assert count[f"/agent/{i}/event"] == n, i
+    assert count["/network/events"] == summary["events_total"]
+    telemetry = [json.loads(line) for line in lines(out / "telemetry.jsonl")]
+    instants = {r["step"] for r in telemetry}
+    assert first["consensus_steps"] == instants and count["/network/consensus"] == len(instants)
+    for i in range(1, 7):
+        assert count[f"/agent/{i}/counters"] == sum(r["agent"] == i for r in telemetry)
+        assert count[f"/agent/{i}/state"] == len(instants)
+    log = lines(out / "log.txt")
+    assert "wrote run.mcap" in log[-1]  # the one line written after the recording
+    assert count["/log"] == len(log) - 1
+    schema, channel, message = first["/agent/2/event"]
+    assert schema.encoding == "jsonschema" and schema.name == "etcnet.AgentEvent"
+    ev = json.loads(message.data)
+    assert message.log_time == round(ev["t"] * 1e9) and len(ev["thetahat"]) == 10
+    agent2 = next(json.loads(line) for line in lines(out / "agent_summaries.jsonl")
+                  if json.loads(line)["agent"] == 2)
+    assert ev["step"] == agent2["event_steps"][0]
+    assert {"summary.json", "scenario.toml", "agent_summaries.jsonl"} <= attachments
+
+
+def test_replay_reproduces_the_report(live_run, tmp_path):
+    out, summary, _ = live_run
+    res = etcnet("replay", str(out), "--out", str(tmp_path / "again"))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "again" / "report.md").read_text() == (out / "report.md").read_text()
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())
+    assert again == summary
+    assert "t=" in res.stdout and "err@20.00" in res.stdout  # the dashboard, played to the end
+    res = etcnet("replay", str(out / "run.mcap"), "--out", str(tmp_path / "from-mcap"))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "from-mcap" / "report.md").read_text() == (out / "report.md").read_text()
+
+
+def test_compare_prints_both_runs_and_the_difference(live_run, tmp_path):
+    from tests.synthetic import write_run
+
+    out, summary, _ = live_run
+    ref = write_run(tmp_path / "reference", scenario=SCENARIOS / "paper.toml", rule="predictor")
+    fig = tmp_path / "overlay.png"
+    res = etcnet("compare", str(out), str(ref), "--figure", str(fig))
+    assert res.returncode == 0, res.stderr
+    other = json.loads((ref / "summary.json").read_text())
+    row = next(line for line in res.stdout.splitlines() if line.startswith("events after t = 0"))
+    a, b, diff = row.split()[-3:]
+    assert (int(a), int(b), int(diff)) == (summary["events_total"], other["events_total"],
+                                          other["events_total"] - summary["events_total"])
+    row = next(line for line in res.stdout.splitlines() if line.startswith("final consensus error"))
+    a, b, diff = (float(v) for v in row.split()[-3:])
+    assert a == pytest.approx(summary["consensus_error_final"], rel=1e-3)
+    assert diff == pytest.approx(other["consensus_error_final"] - summary["consensus_error_final"],
+                                 rel=1e-2, abs=1e-6)
+    assert fig.stat().st_size > 10_000
