@@ -69,6 +69,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return replay_main(args)
 
 
+def cmd_watch(args: argparse.Namespace) -> int:
+    from supervisor.watch import main as watch_main
+
+    return watch_main(args)
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     from supervisor.compare import main as compare_main
 
@@ -137,6 +143,17 @@ def parser() -> argparse.ArgumentParser:
     from supervisor.foxglove_live import add_foxglove_flag
 
     add_foxglove_flag(rp)
+    wa = sub.add_parser("watch", help="the dashboard of a running run from any host, read-only")
+    wa.add_argument("run_id", metavar="RUN_ID")
+    wa.add_argument("--scenario", help="the run's scenario (default: scenarios/paper.toml)")
+    wa.add_argument("--rule", choices=RULES)
+    wa.add_argument("--init", choices=INITS)
+    wa.add_argument("--credentials", metavar="FILE",
+                    help="'user:password' file for a --secure run, e.g. secrets/supervisor.cred")
+    wa.add_argument("--for", dest="seconds", type=float, metavar="SECONDS",
+                    help="stop after this long (default: when the run ends)")
+    add_foxglove_flag(wa)
+    add_zenoh_flags(wa, mode=False)
     cp = sub.add_parser("compare", help="two runs side by side: events, errors, settle times")
     cp.add_argument("run_a", metavar="RUN_A")
     cp.add_argument("run_b", metavar="RUN_B")
@@ -156,7 +173,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     handlers = {"check": cmd_check, "simulate": cmd_simulate, "reproduce": cmd_reproduce,
                 "run": cmd_run, "router": cmd_router, "delay-proxy": cmd_delay_proxy,
-                "replay": cmd_replay, "compare": cmd_compare}
+                "replay": cmd_replay, "compare": cmd_compare, "watch": cmd_watch}
     try:
         return handlers[args.cmd](args)
     except TheoryError as exc:

@@ -11,7 +11,8 @@ import subprocess
 import pytest
 
 from tests.conftest import assert_equal_to_reference, assert_gone
-from tests.netns import ROUTER_PORT, Namespaces, run_across
+from supervisor.secrets import make_secrets
+from tests.netns import HOSTS, ROUTER_PORT, Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
 
@@ -77,3 +78,41 @@ def test_secure_run_across_four_hosts(testbed, tmp_path):
         assert probe_proc.wait(timeout=30) == expected, creds
     testbed.close()
     assert_gone([p.pid for p in testbed.procs])
+
+
+@pytest.fixture
+def testbed5():
+    bed = Namespaces(HOSTS + ("watcher",))
+    try:
+        bed.up()
+    except (subprocess.CalledProcessError, FileNotFoundError) as exc:
+        bed.close()
+        pytest.skip(f"network namespaces not permitted here: {exc}")
+    yield bed
+    bed.close()
+    left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert not any(ns in left for ns in bed.made), left
+
+
+def test_watch_a_secure_run_from_a_fifth_host(testbed5, tmp_path):
+    """etcnet watch in its own namespace sees the run's telemetry and never disturbs it."""
+    secrets = make_secrets(tmp_path / "secrets", 6)
+    endpoint = f"tcp/{testbed5.addr['router']}:{ROUTER_PORT}"
+    log = (tmp_path / "watch.log").open("w")
+    watcher = testbed5.spawn("watcher", ["-m", "supervisor", "watch", "watch1", "-e", endpoint,
+                                         "--credentials", str(secrets.cred("supervisor")),
+                                         "--for", "200"], log)
+    out = tmp_path / "run"
+    code, agents = run_across(testbed5, out, "watch1", scale=4, secure=tmp_path / "secrets")
+    assert code == 0 and agents == [0] * 6, (tmp_path / "watch1.log").read_text()[-3000:]
+    assert watcher.wait(timeout=60) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["rejected"] == {} and s["rejected_at_supervisor"] == {}
+    assert_equal_to_reference(s)  # the watcher changed nothing
+    seen = (tmp_path / "watch.log").read_text().splitlines()
+    dash = [line for line in seen if line.startswith("t=")]
+    assert "err@20.00" in dash[-1] and "alive 6/6" in dash[-1], seen[-5:]
+    assert f"events {s['events_total']} " in dash[-1]
+    assert seen[-1].startswith(f"watch: {s['events_total'] + 6} records, 6 summaries, 0 rejected")
+    testbed5.close()
+    assert_gone([p.pid for p in testbed5.procs])
