@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import sys
@@ -63,22 +64,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_replay(args: argparse.Namespace) -> int:
-    from supervisor.replay import main as replay_main
-
-    return replay_main(args)
-
-
-def cmd_watch(args: argparse.Namespace) -> int:
-    from supervisor.watch import main as watch_main
-
-    return watch_main(args)
-
-
-def cmd_compare(args: argparse.Namespace) -> int:
-    from supervisor.compare import main as compare_main
-
-    return compare_main(args)
+def _lazy(module: str):
+    """The handler ``module.main(args)``, imported only when its command runs (fast start-up)."""
+    def handler(args: argparse.Namespace) -> int:
+        return importlib.import_module(module).main(args)
+    return handler
 
 
 def cmd_agent(args: argparse.Namespace, rest: Sequence[str]) -> int:
@@ -173,7 +163,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     handlers = {"check": cmd_check, "simulate": cmd_simulate, "reproduce": cmd_reproduce,
                 "run": cmd_run, "router": cmd_router, "delay-proxy": cmd_delay_proxy,
-                "replay": cmd_replay, "compare": cmd_compare, "watch": cmd_watch}
+                "replay": _lazy("supervisor.replay"), "compare": _lazy("supervisor.compare"),
+                "watch": _lazy("supervisor.watch")}
     try:
         return handlers[args.cmd](args)
     except TheoryError as exc:

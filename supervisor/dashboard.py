@@ -153,8 +153,8 @@ class View:
 
 
 def _n(v: int) -> str:
-    """A count in at most 4 characters: 1234, 12k, 123k, 4.5M, 12M."""
-    if v < 10_000:
+    """A count in at most 5 characters: 12345, 123k, 4.5M, 12M."""
+    if v < 100_000:
         return str(v)
     if v < 999_500:
         return f"{v / 1e3:.0f}k"

@@ -16,9 +16,8 @@ from tests.netns import HOSTS, ROUTER_PORT, Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
 
-@pytest.fixture
-def testbed():
-    bed = Namespaces()
+def _bed(hosts=HOSTS):
+    bed = Namespaces(hosts)
     try:
         bed.up()
     except (subprocess.CalledProcessError, FileNotFoundError) as exc:
@@ -28,6 +27,11 @@ def testbed():
     bed.close()
     left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert not any(ns in left for ns in bed.made), left
+
+
+@pytest.fixture
+def testbed():
+    yield from _bed()
 
 
 def test_paper_example_across_four_hosts(testbed, tmp_path):
@@ -82,16 +86,7 @@ def test_secure_run_across_four_hosts(testbed, tmp_path):
 
 @pytest.fixture
 def testbed5():
-    bed = Namespaces(HOSTS + ("watcher",))
-    try:
-        bed.up()
-    except (subprocess.CalledProcessError, FileNotFoundError) as exc:
-        bed.close()
-        pytest.skip(f"network namespaces not permitted here: {exc}")
-    yield bed
-    bed.close()
-    left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
-    assert not any(ns in left for ns in bed.made), left
+    yield from _bed(HOSTS + ("watcher",))
 
 
 def test_watch_a_secure_run_from_a_fifth_host(testbed5, tmp_path):
