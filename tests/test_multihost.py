@@ -108,6 +108,9 @@ def test_watch_a_secure_run_from_a_fifth_host(testbed5, tmp_path):
     dash = [line for line in seen if line.startswith("t=")]
     assert "err@20.00" in dash[-1] and "alive 6/6" in dash[-1], seen[-5:]
     assert f"events {s['events_total']} " in dash[-1]
-    assert seen[-1].startswith(f"watch: {s['events_total'] + 6} records, 6 summaries, 0 rejected")
+    # it may join after the t = 0 records (it starts with the router), never after the start
+    records, rest = seen[-1].removeprefix("watch: ").split(" records, ")
+    assert s["events_total"] <= int(records) <= s["events_total"] + 6, seen[-1]
+    assert rest.startswith("6 summaries, 0 rejected"), seen[-1]
     testbed5.close()
     assert_gone([p.pid for p in testbed5.procs])
