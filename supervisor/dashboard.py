@@ -115,7 +115,10 @@ class View:
         busiest = ",".join(map(str, self.worst("events")))
         parts = [self.progress(), self.error_text(), self.spread(), tot,
                  f"alive {len(self.alive)}/{self.N}", f"top {busiest or '-'}"]
-        # gaps and refetches are in the table; past the budget the busiest agents go first
+        for c, label in (("overruns", "ovr"), ("late", "late"), ("rejected", "rej")):
+            if self.worst(c):  # who has them, when anyone does
+                parts.append(f"{label}@{','.join(map(str, self.worst(c)))}")
+        # gaps and refetches are in the table; past the budget the last parts go first
         while len(" ".join(parts)) >= LINE_MAX and len(parts) > 3:
             parts.pop()
         return " ".join(parts)[:LINE_MAX - 1]
