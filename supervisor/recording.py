@@ -127,17 +127,15 @@ def write_mcap(folder: Path, path: Path | None = None) -> Path:
     return path
 
 
-def extract(mcap: Path, out: Path) -> Path:
-    """Write the run folder files a ``run.mcap`` carries into ``out``; return ``out``."""
+def attachments(mcap: Path) -> dict[str, bytes]:
+    """The run folder files a ``run.mcap`` carries, by name; the error says what is wrong."""
     from mcap.reader import make_reader
 
-    out.mkdir(parents=True, exist_ok=True)
-    found = []
     with open(mcap, "rb") as f:
-        for att in make_reader(f).iter_attachments():
-            if att.name in FILES:
-                (out / att.name).write_bytes(att.data)
-                found.append(att.name)
+        try:
+            found = {a.name: a.data for a in make_reader(f).iter_attachments() if a.name in FILES}
+        except Exception as exc:  # the reader's errors for a file that is not MCAP vary
+            raise EtcnetError(f"{mcap}: not an MCAP file ({type(exc).__name__}: {exc})") from None
     if "summary.json" not in found:
         raise EtcnetError(f"{mcap}: no run folder attachments (not written by etcnet?)")
-    return out
+    return found

@@ -9,15 +9,15 @@ and ``run.mcap`` are made again from the agents' summaries by the same code as `
 from __future__ import annotations
 
 import argparse
-import shutil
 import time
 from pathlib import Path
 
+from protocol.errors import EtcnetError
 from supervisor.dashboard import Dashboard, View
 from supervisor.foxglove_live import LiveServer
 from supervisor.outputs import fresh_folder
 from supervisor.recorder import Recorder
-from supervisor.recording import extract, messages
+from supervisor.recording import attachments, messages
 from supervisor.runfolder import FILES, RunFolder, load_run
 from supervisor.topics import Message
 
@@ -26,14 +26,18 @@ REPLAY_LOG = "replay.log"
 
 def main(args: argparse.Namespace) -> int:
     src = Path(args.run)
+    # read what to replay before anything is written
+    if src.is_dir():
+        load_run(src)
+        files = {name: (src / name).read_bytes() for name in FILES if (src / name).exists()}
+    elif src.is_file():
+        files = attachments(src)
+    else:
+        raise EtcnetError(f"RUN {src}: expected a run folder or its run.mcap, found nothing there")
     base = src if src.is_dir() else src.parent
     out = fresh_folder(Path(args.out) if args.out else base / "replay", args.overwrite)
-    if src.is_dir():
-        for name in FILES:
-            if (src / name).exists():
-                shutil.copyfile(src / name, out / name)
-    else:
-        extract(src, out)
+    for name, data in files.items():
+        (out / name).write_bytes(data)
     run = load_run(out)
     rec = Recorder(out, log_name=REPLAY_LOG)
     live = None
