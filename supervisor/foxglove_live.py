@@ -12,6 +12,7 @@ import argparse
 
 import foxglove
 
+from protocol.errors import EtcnetError
 from supervisor import topics
 from supervisor.dashboard import View
 from supervisor.recorder import Recorder
@@ -36,9 +37,14 @@ class LiveServer:
     def __init__(self, view: View, port: int = DEFAULT_PORT) -> None:
         self.view = view
         self.context = foxglove.Context()
-        self.server = foxglove.start_server(name="etcnet", host=HOST, port=port,
-                                            context=self.context)
+        try:
+            self.server = foxglove.start_server(name="etcnet", host=HOST, port=port,
+                                                context=self.context)
+        except RuntimeError as exc:  # the SDK's FoxgloveError, e.g. the port is taken
+            raise EtcnetError(f"--foxglove {port}: cannot serve on {HOST}:{port} ({exc}); "
+                              "pass another port, or 0 for a free one") from None
         self.sink = Topics(self.context)
+        self.sink.declare_all(view.N)
         self.events = 0
         self.t = 0.0  # newest sim time seen: log lines are stamped with it
         self._common: tuple[int, float] | None = None

@@ -109,16 +109,27 @@ class Topics:
         self.context = context
         self.channels: dict[str, foxglove.Channel] = {}
 
-    def send(self, msg: Message) -> None:
-        ch = self.channels.get(msg.topic)
+    def channel(self, topic: str) -> foxglove.Channel:
+        ch = self.channels.get(topic)
         if ch is None:
-            name = BY_SUFFIX[msg.topic.rsplit("/", 1)[-1]]
+            name = BY_SUFFIX[topic.rsplit("/", 1)[-1]]
             schema = {"type": "object", "title": name, "properties": SCHEMAS[name]}
-            ch = self.channels[msg.topic] = foxglove.Channel(
-                msg.topic, schema=foxglove.Schema(name=name, encoding="jsonschema",
-                                                  data=json.dumps(schema).encode()),
+            ch = self.channels[topic] = foxglove.Channel(
+                topic, schema=foxglove.Schema(name=name, encoding="jsonschema",
+                                              data=json.dumps(schema).encode()),
                 message_encoding="json", context=self.context)
-        ch.log(msg.payload, log_time=msg.log_time)
+        return ch
+
+    def declare_all(self, N: int) -> None:
+        """Every topic of an N-agent run, so a live client can subscribe before the first message."""
+        for topic in ("/network/consensus", "/network/events", "/log"):
+            self.channel(topic)
+        for i in range(1, N + 1):
+            for kind in ("state", "event", "counters"):
+                self.channel(f"/agent/{i}/{kind}")
+
+    def send(self, msg: Message) -> None:
+        self.channel(msg.topic).log(msg.payload, log_time=msg.log_time)
 
     def close(self) -> None:
         for ch in self.channels.values():

@@ -118,13 +118,14 @@ def test_run_mcap_counts_match_the_summary(live_run):
     log = lines(out / "log.txt")
     assert "wrote run.mcap" in log[-1]  # the one line written after the recording
     assert count["/log"] == len(log) - 1
-    schema, channel, message = first["/agent/2/event"]
+    busiest = 1 + summary["events"].index(max(summary["events"]))
+    schema, channel, message = first[f"/agent/{busiest}/event"]
     assert schema.encoding == "jsonschema" and schema.name == "etcnet.AgentEvent"
     ev = json.loads(message.data)
     assert message.log_time == round(ev["t"] * 1e9) and len(ev["thetahat"]) == 10
-    agent2 = next(json.loads(line) for line in lines(out / "agent_summaries.jsonl")
-                  if json.loads(line)["agent"] == 2)
-    assert ev["step"] == agent2["event_steps"][0]
+    mine = next(json.loads(line) for line in lines(out / "agent_summaries.jsonl")
+                if json.loads(line)["agent"] == busiest)
+    assert ev["step"] == mine["event_steps"][0]  # sim-time order: the first event first
     assert {"summary.json", "scenario.toml", "agent_summaries.jsonl"} <= attachments
 
 
@@ -160,3 +161,38 @@ def test_compare_prints_both_runs_and_the_difference(live_run, tmp_path):
     assert diff == pytest.approx(other["consensus_error_final"] - summary["consensus_error_final"],
                                  rel=1e-2, abs=1e-6)
     assert fig.stat().st_size > 10_000
+
+
+def test_replay_into_foxglove(live_run, tmp_path):
+    out, summary, _ = live_run
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "replay", str(out), "--out",
+                             str(tmp_path / "again"), "--speed", "2", "--foxglove", "0"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = proc.stdout.readline()
+        port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", line).group(1))
+        busiest = 1 + summary["events"].index(max(summary["events"]))
+        seen = asyncio.run(_watch_foxglove(port, {"/network/events", f"/agent/{busiest}/event"}))
+        assert proc.wait(timeout=120) == 0, proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    _, ev = seen["data"][f"/agent/{busiest}/event"]
+    steps = json.loads(next(line for line in lines(out / "agent_summaries.jsonl")
+                            if json.loads(line)["agent"] == busiest))["event_steps"]
+    assert ev["step"] in steps and len(ev["thetahat"]) == 10
+    assert seen["data"]["/network/events"][1]["total"] >= 1
+
+
+def test_foxglove_port_taken_is_a_clear_error(live_run, tmp_path):
+    import foxglove
+
+    out, _, _ = live_run
+    server = foxglove.start_server(port=0, context=foxglove.Context())
+    port = server.port
+    try:
+        res = etcnet("replay", str(out), "--out", str(tmp_path / "r"), "--foxglove", str(port))
+    finally:
+        server.stop()
+    assert res.returncode == 2 and f"--foxglove {port}: cannot serve" in res.stderr
