@@ -63,6 +63,7 @@ def test_overwrite_empties_only_etcnet_output(tmp_path):
     assert fresh_folder(tmp_path / "new" / "deeper", overwrite=False).is_dir()
 
 
+@pytest.mark.slow
 def test_reproduce_writes_a_fresh_folder_and_tables_that_render(tmp_path):
     tracked = (REPO / "docs" / "reproduce" / "report.md").read_text()
     res = subprocess.run([sys.executable, "-m", "supervisor", "reproduce"], cwd=tmp_path,
@@ -91,6 +92,7 @@ def hundred(tmp_path_factory):
     return write_run(tmp_path_factory.mktemp("n100") / "run", N=100, T=5.0)
 
 
+@pytest.mark.slow
 def test_hundred_agents_report_collapses_with_the_full_table_beside(hundred):
     summary = json.loads((hundred / "summary.json").read_text())
     tables = _tables((hundred / "report.md").read_text())
@@ -109,6 +111,7 @@ def test_hundred_agents_report_collapses_with_the_full_table_beside(hundred):
         assert (hundred / name).stat().st_size > 10_000, name
 
 
+@pytest.mark.slow
 def test_hundred_agents_replay_lines_stay_short(hundred, tmp_path):
     res = etcnet("replay", str(hundred), "--out", str(tmp_path / "again"))
     assert res.returncode == 0, res.stderr
@@ -117,6 +120,7 @@ def test_hundred_agents_replay_lines_stay_short(hundred, tmp_path):
     assert "alive 100/100" in dash[-1] and "err@5.00" in dash[-1]
 
 
+@pytest.mark.slow
 def test_progress_bar_on_a_terminal_only(tmp_path):
     sc = tmp_path / "big.toml"
     sc.write_text(random_scenario_text(30, 20.0))  # 30 agents x 2000 steps: a long simulation
