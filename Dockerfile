@@ -1,11 +1,23 @@
 # One image for every etcnet role: router, supervisor, agent.
-FROM python:3.11-slim
+# BASE: the official image where a registry is reachable; elsewhere a local one with Python 3.11
+# and python3-venv (docker/local-base.sh builds it from Debian's packages).
+ARG BASE=python:3.11-slim
+FROM ${BASE}
 WORKDIR /etcnet
-COPY pyproject.toml README.md ./
+# dependencies first, in a layer of their own: a change of the sources does not reinstall them
+# (the install is editable, so the sources copied below are what runs)
+COPY pyproject.toml ./
+RUN mkdir protocol agent supervisor \
+ && touch README.md protocol/__init__.py agent/__init__.py supervisor/__init__.py \
+ && python -m venv /venv && /venv/bin/pip install --no-cache-dir -q -e .
+COPY README.md ./
 COPY protocol ./protocol
 COPY agent ./agent
 COPY supervisor ./supervisor
 COPY scenarios ./scenarios
-RUN python -m venv /venv && /venv/bin/pip install --no-cache-dir -e .
+# a non-root user; /runs and /checkpoints are its own, so named volumes mounted there are too
+RUN useradd --create-home --uid 10001 etcnet && mkdir /runs /checkpoints \
+ && chown etcnet:etcnet /runs /checkpoints
+USER etcnet
 ENV PATH=/venv/bin:$PATH PYTHONUNBUFFERED=1
 ENTRYPOINT []

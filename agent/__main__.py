@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import zenoh
 
+from agent import checkpoint
 from agent.node import AgentNode, AgentOptions
 from agent.session import make_config, security
 from protocol.errors import EtcnetError
@@ -42,6 +44,9 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
     p.add_argument("--checkpoint", metavar="DIR", help="write atomic checkpoints to DIR")
     p.add_argument("--restore", action="store_true",
                    help="resume from the checkpoint in --checkpoint DIR (after a crash)")
+    p.add_argument("--resume", action="store_true",
+                   help="restore by itself when --checkpoint DIR holds a checkpoint of this run "
+                        "that is not over (an agent started again by Docker's restart policy)")
     p.add_argument("--credentials", metavar="FILE", help="'user:password' file of a secure router")
     add_zenoh_flags(p)
     a = p.parse_args(argv)
@@ -50,10 +55,12 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
     sc = sc.replace(init=a.init) if a.init else sc
     if not 1 <= a.id <= sc.N:
         p.error(f"--id: expected 1..{sc.N}, found {a.id}")
-    if a.restore and not a.checkpoint:
-        p.error("--restore: expected --checkpoint DIR too")
+    for flag, given in (("--restore", a.restore), ("--resume", a.resume)):
+        if given and not a.checkpoint:
+            p.error(f"{flag}: expected --checkpoint DIR too")
+    restore = a.restore or (a.resume and checkpoint.resumable(Path(a.checkpoint), a.id, a.run, sc.run.T))
     opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
-                        a.supervisor_grace, a.checkpoint, a.restore)
+                        a.supervisor_grace, a.checkpoint, restore)
     extra = security(a.credentials, a.tls_ca, a.tls_cert, a.tls_key)
     return make_config(a.mode, a.connect, a.listen, a.config, a.cfg, extra), sc, opts
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import pickle
 import threading
+import time
 from pathlib import Path
 
 from protocol import keys
@@ -34,6 +35,22 @@ def load(path: Path, agent: int, run: str) -> dict:
         if data.get(key) != want:
             raise ValueError(f"checkpoint {path}: {key}: expected {want!r}, found {data.get(key)!r}")
     return data
+
+
+def resumable(folder: Path, agent: int, run: str, T: float) -> bool:
+    """Whether ``folder`` holds a checkpoint of ``agent`` in ``run`` while that run still goes.
+
+    ``T`` is the run's horizon in sim seconds. A checkpoint of another run, or of this run id
+    after its horizon (a volume kept from an earlier run of the same id), is no reason to
+    restore: the agent starts afresh.
+    """
+    try:
+        data = load(path_for(folder, agent), agent, run)
+    except FileNotFoundError:
+        return False
+    except ValueError:
+        return False  # another run's, another agent's or another format's
+    return time.time() < data["t0"] + T / data["scale"]
 
 
 class Writer:

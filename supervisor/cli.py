@@ -100,6 +100,8 @@ def parser() -> argparse.ArgumentParser:
     ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
                     "credentials in DIR (made if missing, with --agents) and apply the ACL")
     ro.add_argument("--agents", type=int, metavar="N", help="agents to make credentials for")
+    ro.add_argument("--exit-after-run", metavar="RUN", help="exit 0 once the supervisor of run "
+                    "RUN has come and gone (a router that serves one run, as in docker-compose.yml)")
     dp = sub.add_parser("delay-proxy", help="a TCP proxy that delays every byte (tc netem stand-in)")
     from supervisor.delayproxy import add_arguments as proxy_arguments
 

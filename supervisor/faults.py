@@ -49,6 +49,46 @@ class RouterWatch:
             self.p.away.clear()
 
 
+class RestartLog:
+    """The restarts of a run as the supervisor sees them: died, started again, back, first record.
+
+    A restart the supervisor made itself (``--restart``) is logged when it starts the process; an
+    external agent that comes back by itself (a container restarted by Docker's restart policy,
+    resuming from its checkpoint) is logged when its token reappears after it was lost.
+    """
+
+    def __init__(self, p: "Progress", rec: Recorder, sim_at: Callable[[float], float]) -> None:
+        self.p, self.rec, self.sim_at = p, rec, sim_at
+
+    def respawned(self, agent: int, died: float, now: float) -> None:
+        self.p.restarts.append({"agent": agent, "died": died, "died_sim": self.sim_at(died),
+                                "respawned": now, "back": None, "first_record": None})
+
+    def pending(self, agent: int | None = None) -> dict | None:
+        """The restart of ``agent`` (any agent if None) whose agent is not back yet."""
+        for r in self.p.restarts:
+            if r["back"] is None and agent in (None, r["agent"]):
+                return r
+        return None
+
+    def on_back(self, agent: int, died: float | None) -> None:
+        """Its liveliness token is back; ``died`` is when it was lost (None if it was not)."""
+        r = self.pending(agent)
+        now = time.time()
+        if r is None and died is not None and self.p.t0 is not None:
+            # started again by someone else: we learn of it only now
+            self.p.restarts.append(r := {"agent": agent, "died": died, "died_sim": self.sim_at(died),
+                                         "respawned": None, "back": None, "first_record": None})
+        if r is not None:
+            r["back"] = now
+            self.rec.log(f"agent {agent} back: recovered {r['back'] - r['died']:.3f} s after it died")
+
+    def on_record(self, agent: int) -> None:
+        for r in self.p.restarts:
+            if r["agent"] == agent and r["first_record"] is None:
+                r["first_record"] = time.time()
+
+
 class Restarter:
     """``--restart``: a dead agent is started again from its checkpoint, at most 3 times.
 
@@ -58,10 +98,10 @@ class Restarter:
         The agent's command line (without ``--restore``) for an agent id.
     """
 
-    def __init__(self, launcher: Launcher, p: "Progress", rec: Recorder, folder: Path,
-                 argv_for: Callable[[int], list[str]], sim_at: Callable[[float], float]) -> None:
-        self.launcher, self.p, self.rec, self.folder = launcher, p, rec, folder
-        self.argv_for, self.sim_at = argv_for, sim_at
+    def __init__(self, launcher: Launcher, log: RestartLog, rec: Recorder, folder: Path,
+                 argv_for: Callable[[int], list[str]]) -> None:
+        self.launcher, self.log, self.p, self.rec, self.folder = launcher, log, log.p, rec, folder
+        self.argv_for = argv_for
 
     def poll(self) -> None:
         for a in self.launcher.dead():
@@ -73,26 +113,6 @@ class Restarter:
             now = time.time()
             proc = self.launcher.respawn(a, self.argv_for(a) + ["--restore"])
             died = self.p.lost.get(a, now)
-            self.p.restarts.append({"agent": a, "died": died, "died_sim": self.sim_at(died),
-                                    "respawned": now, "back": None, "first_record": None})
+            self.log.respawned(a, died, now)
             self.rec.log(f"AGENT RESTARTED: agent {a}, pid {proc.pid}, {now - died:.3f} s after it died")
             self.rec.log(f"agent {a}: pid {proc.pid}", echo=False)
-
-    def pending(self, agent: int | None = None) -> dict | None:
-        """The restart of ``agent`` (any agent if None) whose agent is not back yet."""
-        for r in self.p.restarts:
-            if r["back"] is None and agent in (None, r["agent"]):
-                return r
-        return None
-
-    def on_back(self, agent: int) -> None:
-        """Its liveliness token is back."""
-        r = self.pending(agent)
-        if r is not None:
-            r["back"] = time.time()
-            self.rec.log(f"agent {agent} back: recovered {r['back'] - r['died']:.3f} s after it died")
-
-    def on_record(self, agent: int) -> None:
-        for r in self.p.restarts:
-            if r["agent"] == agent and r["first_record"] is None:
-                r["first_record"] = time.time()

@@ -148,8 +148,11 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
         coast = (f"; it resumed from its checkpoint of step {r['checkpoint_step']} at step "
                  f"{r['resumed_step']}, the plant coasting open loop in between"
                  if r["resumed_step"] is not None else "")
-        lines += ["", f"**Restart**: agent {r['agent']} died at sim t = {r['died_sim']:.2f} s, was "
-                  f"started again {_fmt(r['restarted_after_s'], '.3f')} s later, back (liveliness) "
+        # an external agent started again by its host (Docker's restart policy) tells no one
+        again = ("was started again by its host" if r["restarted_after_s"] is None else
+                 f"was started again {r['restarted_after_s']:.3f} s later")
+        lines += ["", f"**Restart**: agent {r['agent']} died at sim t = {r['died_sim']:.2f} s, "
+                  f"{again}, back (liveliness) "
                   f"after {_fmt(r['back_after_s'], '.3f')} s, first record after "
                   f"{_fmt(r['first_record_after_s'], '.3f')} s{coast}."]
     if net["agents_lost"]:

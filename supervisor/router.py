@@ -40,7 +40,29 @@ def main(args: argparse.Namespace) -> int:
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
         token = session.liveliness().declare_token(keys.router_alive())
+        watch = None if args.exit_after_run is None else _exit_after(session, args.exit_after_run, done)
         print(f"etcnet router: listening on {', '.join(listen)}", flush=True)
         done.wait()
+        if watch is not None:
+            watch.undeclare()
         token.undeclare()
     return 0
+
+
+def _exit_after(session: zenoh.Session, run: str, done: threading.Event) -> zenoh.Subscriber:
+    """Set ``done`` when the supervisor of ``run`` has come and gone (its token deleted).
+
+    The supervisor decides when a run is over; a router that serves that one run (a compose
+    service) ends with it, so every container of the run exits by itself.
+    """
+    seen = threading.Event()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            seen.set()
+        elif seen.is_set():
+            print(f"etcnet router: the supervisor of run {run} is gone; exiting", flush=True)
+            done.set()
+
+    return session.liveliness().declare_subscriber(keys.supervisor_alive(run), on_sample,
+                                                   history=True)

@@ -15,7 +15,7 @@ from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import Scenario
 from supervisor.clocks import measure
 from supervisor.dashboard import Dashboard, View
-from supervisor.faults import Restarter, RouterWatch
+from supervisor.faults import RestartLog, Restarter, RouterWatch
 from supervisor.launcher import Launcher
 from supervisor.recorder import Recorder
 from supervisor.secrets import Secrets
@@ -89,8 +89,9 @@ class Supervisor:
             reliability=zenoh.Reliability.RELIABLE)
         self.token = session.liveliness().declare_token(keys.supervisor_alive(self.run))
         self.router = RouterWatch(session, opts.client, self.p, self.rec, self._sim_at)
-        self.restarter = Restarter(self.launcher, self.p, self.rec, self._checkpoints(),
-                                   self._agent_argv, self._sim_at) if opts.restart else None
+        self.restarts = RestartLog(self.p, self.rec, self._sim_at)
+        self.restarter = Restarter(self.launcher, self.restarts, self.rec, self._checkpoints(),
+                                   self._agent_argv) if opts.restart else None
 
     # ---- phases -----------------------------------------------------------------
     def execute(self) -> dict:
@@ -184,8 +185,7 @@ class Supervisor:
                         self.restarter.poll()
                     next_watch += 0.02
                 expected = set(range(1, self.sc.N + 1)) - set(self.p.lost)
-                pending = self.restarter.pending() if self.restarter else None
-                if expected <= set(self.p.summaries) and pending is None:
+                if expected <= set(self.p.summaries) and self.restarts.pending() is None:
                     break
                 if time.time() > hard_end:
                     self.rec.log("horizon passed without every summary; stopping")
@@ -227,10 +227,8 @@ class Supervisor:
             if sample.kind == zenoh.SampleKind.PUT:
                 self.p.joined.add(agent)
                 self.p.away.discard(agent)
-                if self.restarter:
-                    self.restarter.on_back(agent)
+                self.restarts.on_back(agent, self.p.lost.pop(agent, None))
                 self.view.alive.add(agent)
-                self.p.lost.pop(agent, None)
             else:
                 self.view.alive.discard(agent)
                 if agent in self.p.summaries:
@@ -249,8 +247,7 @@ class Supervisor:
             if ev is not None:
                 if ev.step > 0:
                     self.p.events_seen.setdefault(ev.agent, []).append(ev.step)
-                if self.restarter:
-                    self.restarter.on_record(ev.agent)
+                self.restarts.on_record(ev.agent)
                 self.rec.jsonl("events.jsonl", {"agent": ev.agent, "seq": ev.seq, "step": ev.step,
                                                 "t": ev.step * self.sc.run.h, "x": ev.x,
                                                 "wall": time.time()})
