@@ -18,3 +18,17 @@ def test_newest_checkpoint_wins_and_load_checks_agent_and_run(tmp_path):
         checkpoint.load(path, 4, "r")
     with pytest.raises(ValueError, match="run: expected 'other'"):
         checkpoint.load(path, 3, "other")
+
+
+def test_resume_only_from_a_checkpoint_of_this_run_while_it_goes(tmp_path):
+    import time
+
+    T = 20.0
+    assert not checkpoint.resumable(tmp_path, 2, "r", T)  # none yet: start afresh
+    w = checkpoint.Writer(checkpoint.path_for(tmp_path, 2))
+    w.submit({"agent": 2, "run": "r", "t0": time.time() - 5.0, "scale": 1.0}, now=True)
+    assert checkpoint.resumable(tmp_path, 2, "r", T)
+    assert not checkpoint.resumable(tmp_path, 2, "other", T)  # another run's volume
+    # the same run id, its horizon past at this scale: a volume kept from an earlier run
+    w.submit({"agent": 2, "run": "r", "t0": time.time() - 5.0, "scale": 4.0}, now=True)
+    assert not checkpoint.resumable(tmp_path, 2, "r", T)

@@ -1,4 +1,10 @@
-"""docker-compose.yml, checked statically (no Docker engine here)."""
+"""docker-compose.yml, Dockerfile and .dockerignore, checked statically (tests/test_docker.py runs them).
+
+Compose variables (``${RUN_ID:-compose}``) are read with their defaults, as ``docker compose``
+does with an empty environment.
+"""
+
+import re
 
 import pytest
 import yaml
@@ -9,16 +15,33 @@ from supervisor.cli import parser as supervisor_parser
 from tests.conftest import REPO
 
 ROUTER_PORT = "7447"
+VARIABLE = re.compile(r"\$\{(\w+):-([^}]*)\}")
+
+
+def defaults(value):
+    """``value`` with every ``${NAME:-default}`` replaced by its default, in lists and dicts too."""
+    if isinstance(value, str):
+        return VARIABLE.sub(lambda m: m.group(2), value)
+    if isinstance(value, list):
+        return [defaults(v) for v in value]
+    if isinstance(value, dict):
+        return {k: defaults(v) for k, v in value.items()}
+    return value
 
 
 @pytest.fixture
-def compose():
-    return yaml.safe_load((REPO / "docker-compose.yml").read_text())["services"]
+def compose_file():
+    return defaults(yaml.safe_load((REPO / "docker-compose.yml").read_text()))
+
+
+@pytest.fixture
+def compose(compose_file):
+    return compose_file["services"]
 
 
 def test_every_agent_has_a_service_with_a_valid_command(compose, monkeypatch):
     monkeypatch.chdir(REPO)  # the image's working directory holds scenarios/
-    ids, runs = set(), set()
+    ids, runs, rules = set(), set(), set()
     for name, svc in compose.items():
         cmd = svc["command"]
         assert cmd[0] == "etcnet", name
@@ -26,25 +49,62 @@ def test_every_agent_has_a_service_with_a_valid_command(compose, monkeypatch):
             _conf, sc, opts = parse_agent(cmd[2:])
             ids.add(opts.agent_id)
             runs.add(opts.run)
+            rules.add((sc.trigger.rule, sc.init))
             assert _endpoints(cmd) == [f"tcp/router:{ROUTER_PORT}"], name
         else:
             args = supervisor_parser().parse_args(cmd[1:])
             if args.cmd == "run":
                 assert args.external and _endpoints(cmd) == [f"tcp/router:{ROUTER_PORT}"]
                 runs.add(args.run_id)
+                rules.add((args.rule, args.init))
                 scenario = load(REPO / args.scenario)
+                assert args.out == f"/runs/{args.run_id}"  # on the runs volume
             else:
                 assert args.cmd == "router"
                 assert args.listen == [f"tcp/0.0.0.0:{ROUTER_PORT}"]
+                runs.add(args.exit_after_run)  # it ends with this run's supervisor
     assert ids == set(range(1, scenario.N + 1))
     assert len(runs) == 1, runs
+    assert len(rules) == 1, rules  # agents and supervisor agree on the rule and the init
 
 
-def test_router_service_exists_and_everyone_waits_for_it(compose):
-    assert "router" in compose
+def test_router_is_healthy_before_anyone_starts(compose):
+    assert "healthcheck" in compose["router"]
+    assert "7447" in " ".join(compose["router"]["healthcheck"]["test"])
     for name, svc in compose.items():
         if name != "router":
-            assert "router" in svc.get("depends_on", []), name
+            assert svc["depends_on"]["router"]["condition"] == "service_healthy", name
+
+
+def test_the_supervisor_ends_the_run_and_crashed_agents_resume(compose):
+    # the supervisor is never restarted (a run has one); a crashed agent or router is
+    assert compose["supervisor"]["restart"] == "no"
+    assert {"runs:/runs"} == set(compose["supervisor"]["volumes"])
+    for name, svc in compose.items():
+        if name.startswith("agent"):
+            assert svc["restart"] == "on-failure", name
+            assert "checkpoints:/checkpoints" in svc["volumes"], name
+            cmd = svc["command"]
+            assert "--resume" in cmd and cmd[cmd.index("--checkpoint") + 1] == "/checkpoints", name
+    assert compose["router"]["restart"] == "on-failure"
+
+
+def test_one_image_built_on_the_official_base_by_default(compose_file):
+    images = {svc["image"] for svc in compose_file["services"].values()}
+    assert images == {"etcnet:latest"}
+    for svc in compose_file["services"].values():
+        assert svc["build"]["args"]["BASE"] == "python:3.11-slim"
+    assert set(compose_file["volumes"]) == {"runs", "checkpoints"}
+
+
+def test_dockerfile_takes_its_base_and_runs_as_a_user():
+    text = (REPO / "Dockerfile").read_text()
+    assert re.search(r"^ARG BASE=python:3\.11-slim$", text, re.M)
+    assert re.search(r"^FROM \$\{BASE\}$", text, re.M)
+    users = re.findall(r"^USER (\S+)$", text, re.M)
+    assert users and users[-1] not in ("root", "0")
+    ignored = set((REPO / ".dockerignore").read_text().split())
+    assert {".venv", "runs", ".git", "**/__pycache__", ".pytest_cache"} <= ignored
 
 
 def _endpoints(cmd: list[str]) -> list[str]:

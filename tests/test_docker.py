@@ -38,7 +38,7 @@ def engine(tmp_path_factory):
     yield env
     env.close()
     # the daemon we started is gone with its containerd, and no container process is left
-    assert docker_processes() - before == set()
+    assert docker_processes() - before == set(), "Docker processes left behind"
 
 
 @contextmanager
@@ -57,7 +57,8 @@ def _running(engine: Docker, run_id: str):
     finally:
         project.down()
     assert engine.state() == before, "containers, volumes or networks left behind"
-    assert docker_processes() - procs == set(), "processes left behind"
+    # a container's shim exits a moment after the container is removed
+    wait_for(lambda: not docker_processes() - procs, 30, "every container process to exit")
 
 
 def _wait_supervisor(project: Project) -> None:
