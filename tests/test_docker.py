@@ -42,10 +42,10 @@ def engine(tmp_path_factory):
 
 
 @contextmanager
-def _running(engine: Docker, run_id: str):
+def _running(engine: Docker, run_id: str, scale: str):
     """The compose project up; on leaving: every container's final state, down -v, as before."""
     before, procs = engine.state(), docker_processes()
-    project = Project(engine, f"etcnetci{os.getpid()}{run_id}", {"RUN_ID": run_id, "SCALE": "1"})
+    project = Project(engine, f"etcnetci{os.getpid()}{run_id}", {"RUN_ID": run_id, "SCALE": scale})
     states: dict[str, dict] = {}
     try:
         project.up()
@@ -74,7 +74,9 @@ def _summary(project: Project, run_id: str) -> tuple[dict, str]:
 def test_compose_up_runs_the_paper_example_equal_to_the_reference(engine, capsys):
     run_id = "nominal"
     began = time.monotonic()
-    with _running(engine, run_id) as (project, states):
+    # scale 0.5 (a step is 20 ms of wall time): room for the stalls of a shared 2-core host,
+    # which at scale 1 sometimes make a record miss its boundary (late) and the run differ
+    with _running(engine, run_id, "0.5") as (project, states):
         _wait_supervisor(project)
         s, report = _summary(project, run_id)
     took = time.monotonic() - began
@@ -106,7 +108,7 @@ def _telemetry_past(folder, agent: int, step: int):
 
 def test_agent_container_killed_comes_back_by_its_restart_policy_and_resumes(engine, capsys):
     run_id = "fault"
-    with _running(engine, run_id) as (project, states):
+    with _running(engine, run_id, "1") as (project, states):
         wait_for(lambda: project.volume("runs").joinpath(run_id).is_dir(), 120, "the run folder")
         folder = project.volume("runs") / run_id
         wait_for(_telemetry_past(folder, 5, 1000), 120, "agent 5 past step 1000")
