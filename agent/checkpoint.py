@@ -46,10 +46,8 @@ def resumable(folder: Path, agent: int, run: str, T: float) -> bool:
     """
     try:
         data = load(path_for(folder, agent), agent, run)
-    except FileNotFoundError:
+    except (FileNotFoundError, ValueError):  # none, or another run's, agent's or format's
         return False
-    except ValueError:
-        return False  # another run's, another agent's or another format's
     return time.time() < data["t0"] + T / data["scale"]
 
 

@@ -57,8 +57,9 @@ class RestartLog:
     resuming from its checkpoint) is logged when its token reappears after it was lost.
     """
 
-    def __init__(self, p: "Progress", rec: Recorder, sim_at: Callable[[float], float]) -> None:
-        self.p, self.rec, self.sim_at = p, rec, sim_at
+    def __init__(self, p: "Progress", rec: Recorder, sim_at: Callable[[float], float],
+                 external: bool) -> None:
+        self.p, self.rec, self.sim_at, self.external = p, rec, sim_at, external
 
     def respawned(self, agent: int, died: float, now: float) -> None:
         self.p.restarts.append({"agent": agent, "died": died, "died_sim": self.sim_at(died),
@@ -75,8 +76,8 @@ class RestartLog:
         """Its liveliness token is back; ``died`` is when it was lost (None if it was not)."""
         r = self.pending(agent)
         now = time.time()
-        if r is None and died is not None and self.p.t0 is not None:
-            # started again by someone else: we learn of it only now
+        if r is None and died is not None and self.external and self.p.t0 is not None:
+            # an external agent started again by its host: we learn of it only now
             self.p.restarts.append(r := {"agent": agent, "died": died, "died_sim": self.sim_at(died),
                                          "respawned": None, "back": None, "first_record": None})
         if r is not None:

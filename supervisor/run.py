@@ -89,7 +89,7 @@ class Supervisor:
             reliability=zenoh.Reliability.RELIABLE)
         self.token = session.liveliness().declare_token(keys.supervisor_alive(self.run))
         self.router = RouterWatch(session, opts.client, self.p, self.rec, self._sim_at)
-        self.restarts = RestartLog(self.p, self.rec, self._sim_at)
+        self.restarts = RestartLog(self.p, self.rec, self._sim_at, opts.external)
         self.restarter = Restarter(self.launcher, self.restarts, self.rec, self._checkpoints(),
                                    self._agent_argv) if opts.restart else None
 
