@@ -1,0 +1,36 @@
+"""``etcnet router --exit-after-run``: a router that serves one run ends with its supervisor."""
+
+import subprocess
+import sys
+
+import pytest
+import zenoh
+
+from protocol import keys
+from supervisor.session import free_port, make_config
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.slow
+
+
+def test_router_exits_0_once_the_runs_supervisor_has_come_and_gone():
+    port = free_port()
+    router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l",
+                               f"tcp/127.0.0.1:{port}", "--exit-after-run", "r1"], cwd=REPO,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert "listening" in router.stdout.readline()
+        conf = make_config("client", [f"tcp/127.0.0.1:{port}"], [], None, [])
+        with zenoh.open(conf) as s:
+            # another run's supervisor coming and going is none of its business
+            s.liveliness().declare_token(keys.supervisor_alive("r0")).undeclare()
+            token = s.liveliness().declare_token(keys.supervisor_alive("r1"))
+            # the router has seen it once a liveliness query through it answers
+            assert list(s.liveliness().get(keys.supervisor_alive("r1"), timeout=5.0))
+            assert router.poll() is None
+            token.undeclare()
+            assert router.wait(timeout=20) == 0
+        assert "supervisor of run r1 is gone" in router.stdout.read()
+    finally:
+        router.kill()
+        router.wait()
