@@ -18,6 +18,9 @@ if TYPE_CHECKING:
 MAX_RESTARTS = 3
 # agents cut off with the router that are not back this long after it are lost
 COME_BACK_S = 3.0
+# an external agent lost is awaited this long: its host may start it again (a container's
+# restart policy), and it resumes from its checkpoint
+REJOIN_S = 10.0
 
 
 class RouterWatch:
@@ -60,6 +63,11 @@ class RestartLog:
     def __init__(self, p: "Progress", rec: Recorder, sim_at: Callable[[float], float],
                  external: bool) -> None:
         self.p, self.rec, self.sim_at, self.external = p, rec, sim_at, external
+
+    def gone(self, lost: dict[int, float]) -> set[int]:
+        """The lost agents the run no longer waits for (an external one only after REJOIN_S)."""
+        now = time.time()
+        return {a for a, t in lost.items() if not self.external or now - t > REJOIN_S}
 
     def respawned(self, agent: int, died: float, now: float) -> None:
         self.p.restarts.append({"agent": agent, "died": died, "died_sim": self.sim_at(died),

@@ -184,7 +184,7 @@ class Supervisor:
                     if self.restarter:
                         self.restarter.poll()
                     next_watch += 0.02
-                expected = set(range(1, self.sc.N + 1)) - set(self.p.lost)
+                expected = set(range(1, self.sc.N + 1)) - self.restarts.gone(self.p.lost)
                 if expected <= set(self.p.summaries) and self.restarts.pending() is None:
                     break
                 if time.time() > hard_end:
