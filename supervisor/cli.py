@@ -129,6 +129,8 @@ def parser() -> argparse.ArgumentParser:
     ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
                     "credentials in DIR (made if missing, with --agents) and apply the ACL")
     ro.add_argument("--agents", type=int, metavar="N", help="agents to make credentials for")
+    ro.add_argument("--exit-after-run", metavar="RUN", help="exit 0 once the supervisor of run "
+                    "RUN has come and gone (a router that serves one run, as in docker-compose.yml)")
     rp = sub.add_parser("replay", help="re-render a run folder or its run.mcap: dashboard, "
                         "report, figures, Foxglove")
     rp.add_argument("run", help="a run folder, or its run.mcap")
