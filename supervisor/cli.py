@@ -96,7 +96,7 @@ def parser() -> argparse.ArgumentParser:
     add_arguments(run)
     add_zenoh_flags(run)
     ro = sub.add_parser("router", help="a Zenoh router (a Python session in router mode)")
-    add_zenoh_flags(ro, mode=False, connect=False)
+    add_zenoh_flags(ro, mode=False)
     ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
                     "credentials in DIR (made if missing, with --agents) and apply the ACL")
     ro.add_argument("--agents", type=int, metavar="N", help="agents to make credentials for")

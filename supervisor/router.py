@@ -33,14 +33,16 @@ def main(args: argparse.Namespace) -> int:
         extra += found.router_settings()
         print(f"etcnet router: {found.N} agent users and the supervisor's in {found.folder}; "
               "access control on", flush=True)
-    conf = make_config("router", [], listen, args.config, args.cfg, extra)
+    # -e joins other routers: agents on either side reach each other through both
+    conf = make_config("router", args.connect, listen, args.config, args.cfg, extra)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
     zenoh.init_log_from_env_or("error")
     with zenoh.open(conf) as session:
         token = session.liveliness().declare_token(keys.router_alive())
-        print(f"etcnet router: listening on {', '.join(listen)}", flush=True)
+        peers = f"; connected to {', '.join(args.connect)}" if args.connect else ""
+        print(f"etcnet router: listening on {', '.join(listen)}{peers}", flush=True)
         done.wait()
         token.undeclare()
     return 0

@@ -80,6 +80,14 @@ class Namespaces:
                               "--to", f"{addr}:{ROUTER_PORT}", "--delay-ms", str(delay_ms)], log)
         return f"tcp/{addr}:{PROXY_PORT}"
 
+    def second_router(self, first: str, log: IO | int, secure: Path | None = None) -> str:
+        """A router in ``router2`` connected to the ``first`` router's endpoint; its endpoint."""
+        addr = self.addr["router2"]
+        extra = [] if secure is None else ["--secure", str(secure)]
+        self.spawn("router2", ["-m", "supervisor", "router", "-l", f"tcp/{addr}:{ROUTER_PORT}",
+                               "-e", first, *extra], log)
+        return f"tcp/{addr}:{ROUTER_PORT}"
+
     def drop(self, host: str, fraction: float) -> None:
         """Drop ``fraction`` of the TCP packets entering and leaving ``host`` (nftables)."""
         rules = ("table inet etcloss {\n"
@@ -110,7 +118,8 @@ def run_across(bed: Namespaces, out: Path, run: str, scale: float, delay_ms: flo
     """Router (behind a delay proxy if asked), agents 1-3, agents 4-6, supervisor, one host each.
 
     ``delay_ms`` is agent to agent, one way: the proxy holds half of it on each link.
-    Loss, if any, is applied in the router's namespace. With ``secure`` (a folder) every
+    Loss, if any, is applied in the router's namespace. With a ``router2`` host, a second
+    router connected to the first serves agents 4-6 (the supervisor stays on the first). With ``secure`` (a folder) every
     process authenticates with its own credentials from there. Returns the supervisor's exit code
     and the agents'. Process output goes to ``out``/../``run``.log.
     """
@@ -120,13 +129,15 @@ def run_across(bed: Namespaces, out: Path, run: str, scale: float, delay_ms: flo
     endpoint = bed.router_endpoint(delay_ms / 2, log, secure)
     if loss:
         bed.drop("router", loss)
+    endpoint_b = bed.second_router(endpoint, log, secure) if "router2" in bed.hosts else endpoint
 
     def flags(i: int) -> list[str]:
         return [] if creds is None else ["--credentials", str(creds.cred(agent_user(i)))]
 
     agents = [bed.spawn("agentsA" if i <= n_agents // 2 else "agentsB",
-                        ["-m", "agent", str(scenario), "--id", str(i), "--run", run, "-e", endpoint,
-                         *flags(i)], log) for i in range(1, n_agents + 1)]
+                        ["-m", "agent", str(scenario), "--id", str(i), "--run", run,
+                         "-e", endpoint if i <= n_agents // 2 else endpoint_b, *flags(i)], log)
+              for i in range(1, n_agents + 1)]
     sec = [] if secure is None else ["--secure", str(secure)]
     sup = bed.spawn("super", ["-m", "supervisor", "run", str(scenario), "--external", "--run-id", run,
                               "-e", endpoint, "--scale", str(scale), "--out", str(out), *sec], log)

@@ -29,6 +29,29 @@ def testbed():
     assert not any(ns in left for ns in bed.made), left
 
 
+def test_two_routers_connected_to_each_other(tmp_path):
+    # agents 1-3 and the supervisor on one router, agents 4-6 on a second one that connects to
+    # the first: every record between the halves crosses both routers
+    bed = Namespaces(("router", "router2", "agentsA", "agentsB", "super"))
+    try:
+        bed.up()
+    except (subprocess.CalledProcessError, FileNotFoundError) as exc:
+        bed.close()
+        pytest.skip(f"network namespaces not permitted here: {exc}")
+    try:
+        out = tmp_path / "run"
+        code, agents = run_across(bed, out, "tworouters1", scale=4)
+        assert code == 0 and agents == [0] * 6, (tmp_path / "tworouters1.log").read_text()[-3000:]
+        s = json.loads((out / "summary.json").read_text())
+        assert s["agents_lost"] == [] and s["consensus_error_final"] < 1e-2
+        assert_equal_to_reference(s)
+    finally:
+        bed.close()
+    left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert not any(ns in left for ns in bed.made), left
+    assert_gone([p.pid for p in bed.procs])
+
+
 def test_paper_example_across_four_hosts(testbed, tmp_path):
     out = tmp_path / "run"
     code, agents = run_across(testbed, out, "multihost1", scale=4)
