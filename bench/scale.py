@@ -1,0 +1,170 @@
+"""Scale: launch time, CPU per agent-step and overruns of real runs, beside the floor loop.
+
+Usage: python bench/scale.py [--sizes 6,20,50,100,200] [--T 4] [--scale 1] [--clean 0.25,0.5,1,2]
+
+For each N (the paper's example for 6, random digraphs with a spanning tree otherwise), one
+``etcnet run`` at ``--scale``: seconds from launch to the start (t0), CPU per agent-step in the
+real-time phase (the middle 80 % of it, read from /proc: the agents apart from the supervisor,
+whose process holds the embedded router), overruns, late records, max lag, equality with the
+reference. Then, in the same invocation, N floor processes (``bench/floor.py``: a client session
+of an ``etcnet router``, 3 subscribers drained each step, a put every 50 steps, a 2 x 2
+matrix-vector product, a sleep to the deadline) for the same wall time, and the ratio.
+With ``--clean``, each N is also run at those scales until the first with an overrun or a late
+record, to give the largest clean scale.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+from bench.realtime import paper, random_scenario  # noqa: E402
+
+TICK = os.sysconf("SC_CLK_TCK")
+H = 0.01
+
+
+def cpu_seconds(pids: list[int]) -> float:
+    """utime + stime of the live processes among ``pids`` (threads included)."""
+    total = 0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        total += int(fields[11]) + int(fields[12])
+    return total / TICK
+
+
+def wait_until(instant: float) -> None:
+    delay = instant - time.time()
+    if delay > 0:
+        time.sleep(delay)
+
+
+def window(t0: float, wall: float) -> tuple[float, float]:
+    """The middle 80 % of the real-time phase: no start-up, no shutdown."""
+    return t0 + 0.1 * wall, t0 + 0.9 * wall
+
+
+def real_run(text: str, N: int, scale: float, T: float, tmp: Path) -> dict:
+    sc, out = tmp / f"s{N}-{scale:g}.toml", tmp / f"run{N}-{scale:g}"
+    sc.write_text(text)
+    launch = time.time()
+    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(sc), "--scale", str(scale),
+                            "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                           text=True, cwd=REPO)
+    log = out / "log.txt"
+    t0 = None
+    pids: dict[int, int] = {}
+    while t0 is None and sup.poll() is None:
+        # the supervisor's own log says when it starts; read it as it grows
+        text_now = log.read_text() if log.exists() else ""
+        pids = {int(a): int(p) for a, p in re.findall(r"agent (\d+): pid (\d+)", text_now)}
+        m = re.search(r"start: t0 = ([0-9.]+)", text_now)
+        t0 = float(m.group(1)) if m else None
+        time.sleep(0.05)
+    if t0 is None:
+        return {"error": (sup.stderr.read() or "no start").strip().splitlines()[-1:]}
+    wall = T / scale
+    a, b = window(t0, wall)
+    wait_until(a)
+    agents0, sup0 = cpu_seconds(list(pids.values())), cpu_seconds([sup.pid])
+    wait_until(b)
+    agents1, sup1 = cpu_seconds(list(pids.values())), cpu_seconds([sup.pid])
+    code = sup.wait(timeout=wall + 120)
+    steps = N * (b - a) * scale / H
+    r = {"launch_to_start": t0 - launch, "agent_us": 1e6 * (agents1 - agents0) / steps,
+         "sup_us": 1e6 * (sup1 - sup0) / steps, "code": code}
+    summary = out / "summary.json"
+    if summary.exists():
+        s = json.loads(summary.read_text())
+        r.update(overruns=sum(s["overruns"]), late=sum(s["late_records"]),
+                 max_lag_ms=1e3 * max(s["max_lag_s"]), equal=s.get("events_equal_reference"),
+                 lost=len(s["agents_lost"]), agent_steps=N * round(T / H))
+    return r
+
+
+def floor_run(N: int, scale: float, T: float) -> dict:
+    port = 17000 + os.getpid() % 20000
+    router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", f"tcp/127.0.0.1:{port}"],
+                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
+    try:
+        assert "listening" in router.stdout.readline(), "router did not start"
+        wall, steps = T / scale, round(T / H)
+        t0 = time.time() + 2.0 + 0.05 * N   # every floor process is open by then
+        procs = [subprocess.Popen([sys.executable, str(REPO / "bench" / "floor.py"), "--id", str(i),
+                                   "--n", str(N), "--endpoint", f"tcp/127.0.0.1:{port}", "--t0", str(t0),
+                                   "--steps", str(steps), "--period", str(H / scale)],
+                                  stdout=subprocess.PIPE, text=True) for i in range(1, N + 1)]
+        a, b = window(t0, wall)
+        wait_until(a)
+        c0, r0 = cpu_seconds([p.pid for p in procs]), cpu_seconds([router.pid])
+        wait_until(b)
+        c1, r1 = cpu_seconds([p.pid for p in procs]), cpu_seconds([router.pid])
+        results = [json.loads(p.communicate(timeout=wall + 60)[0]) for p in procs]
+    finally:
+        router.terminate()
+        router.wait(timeout=10)
+    agent_steps = N * (b - a) * scale / H
+    return {"agent_us": 1e6 * (c1 - c0) / agent_steps, "router_us": 1e6 * (r1 - r0) / agent_steps,
+            "overruns": sum(r["overruns"] for r in results)}
+
+
+def clean_scale(text: str, N: int, scales: list[float], T: float, tmp: Path) -> float | None:
+    best = None
+    for scale in scales:
+        r = real_run(text, N, scale, T, tmp)
+        if "error" in r or r.get("overruns", 1) or r.get("late", 1):
+            break
+        best = scale
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="6,20,50,100,200")
+    ap.add_argument("--T", type=float, default=4.0)
+    ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument("--clean", default="", help="scales to try for the largest clean one, e.g. 0.5,1,2,4")
+    a = ap.parse_args()
+    head = (f"{'N':>4} {'start s':>8} {'agent us':>9} {'sup us':>7} {'floor us':>9} {'ratio':>6} "
+            f"{'overruns':>9} {'per 1000':>9} {'late':>5} {'lag ms':>7} {'=ref':>5} {'lost':>5} "
+            f"{'floor ovr':>9} {'clean':>6}")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for N in (int(n) for n in a.sizes.split(",")):
+            text = paper(a.T) if N == 6 else random_scenario(N, a.T)
+            r = real_run(text, N, a.scale, a.T, Path(tmp))
+            f = floor_run(N, a.scale, a.T)
+            best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], a.T, Path(tmp)) \
+                if a.clean else None
+            if "error" in r or "overruns" not in r:
+                rows.append(f"{N:>4} run failed: {r.get('error', r)}")
+            else:
+                total = r["agent_us"] + r["sup_us"]
+                floor_total = f["agent_us"] + f["router_us"]
+                rows.append(f"{N:>4} {r['launch_to_start']:>8.1f} {r['agent_us']:>9.0f} {r['sup_us']:>7.0f} "
+                            f"{floor_total:>9.0f} {total / floor_total:>6.2f} {r['overruns']:>9} "
+                            f"{1e3 * r['overruns'] / r['agent_steps']:>9.2f} {r['late']:>5} "
+                            f"{r['max_lag_ms']:>7.1f} {str(r['equal']):>5} {r['lost']:>5} "
+                            f"{f['overruns']:>9} {best if best is not None else '-':>6}")
+            print(rows[-1], file=sys.stderr, flush=True)
+    print(f"scale {a.scale:g}, T = {a.T:g} s, h = {H}; CPU per agent-step in us "
+          "(agent: the agent processes; sup: supervisor with its embedded router; floor: floor "
+          "processes plus their router; ratio: (agent + sup) / floor)")
+    print(head)
+    print("\n".join(rows))
+
+
+if __name__ == "__main__":
+    main()
