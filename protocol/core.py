@@ -14,11 +14,11 @@ import numpy as np
 
 from protocol.matrices import block_of
 from protocol.model import Model
+from protocol.network import Track
 
 DEFAULT_HISTORY = 1024
 # rebuilt from the scenario on restore, not checkpointed
-_REBUILT = ("model", "phi_own", "phi_rec", "phi_theta", "weights", "in_nb", "in_blocks",
-            "other_blocks")
+_REBUILT = ("model", "net", "weights", "in_nb", "in_blocks", "other_blocks")
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +58,16 @@ class AgentCore:
     agent_id : int
         1-based id.
     history : int
-        Steps of own ``x_i`` and ``thetahat_i`` kept to apply late records exactly.
+        Steps of own ``x_i`` and of ``thetahat_i``'s touches kept to apply late records
+        exactly.
+
+    Notes
+    -----
+    Records and ``thetahat_i`` are network vectors (protocol/network.py). A record's
+    ``xhat_j`` is looked up per step (:class:`Track`). ``thetahat_i`` is kept as ``Y``
+    at its last touch (reset, re-base) and advanced only when it is read: at an own
+    event, at a touch. Every touch of the last ``history`` steps is kept with ``Y``
+    before it (``snaps``), so a late record replays the touches from its stamp on.
     """
 
     def __init__(self, model: Model, agent_id: int, history: int = DEFAULT_HISTORY) -> None:
@@ -74,23 +83,25 @@ class AgentCore:
         self.in_nb = sc.graph.in_neighbours(self.k)
         self.weights = {j: float(model.adj[self.k, j]) for j in self.in_nb}
         self.degree = sum(self.weights.values())
-        self.phi_own = model.record_step(self.k)
-        self.phi_rec = {j: model.record_step(j) for j in self.in_nb}
-        self.phi_theta = model.theta_step(self.k) if model.has_theta else None
+        self.net = model.net
         self.s = 0
         self.x = np.array(sc.x0[self.k], dtype=float)
         self.u = np.zeros(model.m)
         self.hist_x = np.zeros((history, self.n))
-        self.hist_theta = np.zeros((history, model.theta_size))
+        # thetahat_i as a network vector Y after the touches of step Y_step
+        self.Y = np.zeros(self.net.size if model.has_theta else 0)
+        self.Y_step = 0
+        # Y before the touches of each touched step (and at the oldest kept step)
+        self.snaps: dict[int, np.ndarray] = {}
         self.resets: dict[int, dict[int, np.ndarray]] = {}
         # predictor-rebase: the additive reset each own event added to thetahat_i, by step
         self.rebases: dict[int, np.ndarray] = {}
         self.in_blocks = [(j, block_of(self.k, j) * self.n) for j in self.in_nb]
         self.other_blocks = [block_of(self.k, p) * self.n for p in range(model.N)
                              if p != self.k and p not in self.weights]
-        self.own = np.zeros(self.n + model.theta_size)
+        self.own: Track | None = None
         self.seq = -1
-        self.recv: dict[int, np.ndarray] = {}
+        self.recv: dict[int, Track] = {}
         self.recv_seq: dict[int, int] = {}
         self.pending: list[Record] = []
         self.counters = Counters()
@@ -104,14 +115,16 @@ class AgentCore:
         if theta.shape != (self.model.theta_size,):
             raise ValueError(f"theta0: expected shape ({self.model.theta_size},), found {theta.shape}")
         self.hist_x[0] = self.x
-        self.hist_theta[0] = theta
+        if self.model.has_theta:
+            self.Y = self.net.from_record(self.k, self.x, theta)
+            self.snaps = {0: self.Y.copy()}
         return self._event()
 
     def receive_initial(self, rec: Record) -> None:
         """An in-neighbour's t = 0 record: known before the start, never late."""
         j = rec.agent - 1
         if j in self.weights:
-            self.recv[j], self.recv_seq[j] = rec.zeta, rec.seq
+            self.recv[j], self.recv_seq[j] = self._track(rec), rec.seq
 
     def begin(self) -> None:
         """Compute ``u_i(0)``; every in-neighbour's initial record must be known."""
@@ -144,11 +157,17 @@ class AgentCore:
     @property
     def theta(self) -> np.ndarray:
         """Current ``thetahat_i``."""
-        return self.hist_theta[self.s % self.H]
+        if not self.model.has_theta:
+            return np.zeros(0)
+        return self.net.theta_of(self.k, self._Y_now())
 
     def xhat(self) -> np.ndarray:
         """Own predicted state ``xhat_i`` from the own last record."""
-        return self.own[:self.n]
+        return self.own.at(self.net, self.s)
+
+    def predicted(self, j: int) -> np.ndarray:
+        """``xhat_j`` now, from in-neighbour j's last record (0-based j)."""
+        return self.recv[j].at(self.net, self.s)
 
     # ---- crash and rejoin ------------------------------------------------------
     def state(self) -> dict:
@@ -182,7 +201,7 @@ class AgentCore:
 
     # ---- internals -------------------------------------------------------------
     def _measure(self) -> None:
-        self.error_norm = self.model.trigger_error(self.own[:self.n] - self.x)
+        self.error_norm = self.model.trigger_error(self.xhat() - self.x)
         self.threshold = self.model.threshold(self.s)
 
     def _plant_and_predictors(self) -> None:
@@ -192,19 +211,21 @@ class AgentCore:
             x = x + self.sigma * np.sqrt(self.h) * self.rng.standard_normal(self.n)
         self.x = x
         self.s += 1
-        self.own = self.phi_own @ self.own
-        for j in self.recv:
-            self.recv[j] = self.phi_rec[j] @ self.recv[j]
-        row = self.s % self.H
-        self.hist_x[row] = x
-        if self.phi_theta is not None:
-            self.hist_theta[row] = self.phi_theta @ self.hist_theta[(self.s - 1) % self.H]
+        # the predictors run lazily: records are looked up, thetahat_i advanced when read
+        self.hist_x[self.s % self.H] = x
+
+    def _track(self, rec: Record) -> Track:
+        X = self.net.from_record(rec.agent - 1, rec.x, rec.theta)
+        return Track.start(self.net, rec.agent - 1, rec.step, X)
 
     def _event(self) -> Record:
         self.seq += 1
-        theta = self.theta.copy()
-        self.own = np.concatenate([self.x, theta])
-        return Record(self.id, self.seq, self.s, self.x.copy(), theta)
+        rec = Record(self.id, self.seq, self.s, self.x.copy(), self.theta)
+        self.own = self._track(rec)
+        return rec
+
+    def _Y_now(self) -> np.ndarray:
+        return self.net.advance(self.Y, self.s - self.Y_step)
 
     def _rebase(self) -> None:
         # thetahat_i still carries i's own noise since its in-neighbours' last records; re-base
@@ -214,18 +235,17 @@ class AgentCore:
         n, theta = self.n, self.theta
         delta = np.zeros_like(theta)
         for j, b in self.in_blocks:
-            delta[b:b + n] = (self.x - self.recv[j][:n]) - theta[b:b + n]
+            delta[b:b + n] = (self.x - self.predicted(j)) - theta[b:b + n]
         mean = np.mean([delta[b:b + n] for _, b in self.in_blocks], axis=0)
         for b in self.other_blocks:
             delta[b:b + n] = mean
-        theta += delta               # theta is the history row of this step
         self.rebases[self.s] = delta
+        self._replay(self.s)
 
     def _control(self) -> None:
-        xhat = self.own[:self.n]
-        acc = self.degree * xhat
+        acc = self.degree * self.xhat()
         for j, a in self.weights.items():
-            acc = acc - a * self.recv[j][:self.n]
+            acc = acc - a * self.predicted(j)
         self.u = self.model.K @ acc
 
     def _apply_due(self, due: int) -> None:
@@ -236,7 +256,7 @@ class AgentCore:
         ready.sort(key=lambda r: (r.step, r.agent))
         replay_from = None
         for rec in ready:
-            if self._apply(rec) and self.phi_theta is not None:
+            if self._apply(rec):
                 replay_from = rec.step if replay_from is None else min(replay_from, rec.step)
         if replay_from is not None:
             self._replay(replay_from)
@@ -248,44 +268,63 @@ class AgentCore:
             # owes thetahat_i its reset at its own stamp
             self.counters.superseded += 1
             return self._owe_reset(rec)
-        zeta = rec.zeta
-        for _ in range(self.s - rec.step):
-            zeta = self.phi_rec[j] @ zeta
-        self.recv[j], self.recv_seq[j] = zeta, rec.seq
+        self.recv[j], self.recv_seq[j] = self._track(rec), rec.seq
         self.counters.applied += 1
         if self.s > rec.step + self.delay:
             self.counters.late += 1
-        if self.phi_theta is None:
+        if not self.model.has_theta:
             return False
         if self.s - rec.step >= self.H - 1:
-            # too old for the history: the block is set now, from the prediction
+            # too old for the history: the block is set now, from the prediction (kept as
+            # a reset of this step, so that a later replay keeps it too)
             self.counters.stale += 1
-            self._set_block(self.s, j, self.x - zeta[:self.n])
+            self.resets.setdefault(self.s, {})[j] = self.predicted(j)
+            self._replay(self.s)
             return False
         return self._owe_reset(rec)
 
     def _owe_reset(self, rec: Record) -> bool:
-        if self.phi_theta is None or self.s - rec.step >= self.H - 1:
+        if not self.model.has_theta or self.s - rec.step >= self.H - 1:
             return False
         self.resets.setdefault(rec.step, {})[rec.agent - 1] = rec.x
         return True
 
-    def _set_block(self, step: int, j: int, value: np.ndarray) -> None:
-        b = block_of(self.k, j) * self.n
-        self.hist_theta[step % self.H, b:b + self.n] = value
+    def _touch(self, t: int, Y: np.ndarray) -> None:
+        # a re-base is additive and precedes the resets of its step (records stamped t
+        # are applied after i's own event at t)
+        Ym = Y.reshape(self.model.N, self.n)
+        if t in self.rebases:
+            Ym[[p for p in range(self.model.N) if p != self.k]] -= \
+                self.rebases[t].reshape(-1, self.n)
+        for j, xj in sorted(self.resets.get(t, {}).items()):
+            Ym[j] = Ym[self.k] - (self.hist_x[t % self.H] - xj)
 
     def _replay(self, start: int) -> None:
         # the predictor is linear: re-running it from the oldest new stamp with every
-        # reset in stamp order is exact whatever order the records arrived in
-        # a re-base is additive and precedes the resets of its step (records stamped t are
-        # applied after i's own event at t); at ``start`` the row already holds it
-        for t in range(start, self.s + 1):
-            if t > start:
-                self.hist_theta[t % self.H] = self.phi_theta @ self.hist_theta[(t - 1) % self.H]
-                if t in self.rebases:
-                    self.hist_theta[t % self.H] += self.rebases[t]
-            for j, xj in sorted(self.resets.get(t, {}).items()):
-                self._set_block(t, j, self.hist_x[t % self.H] - xj)
-        for kept in (self.resets, self.rebases):
-            for old in [t for t in kept if t < self.s - self.H + 2]:
+        # touch in stamp order is exact whatever order the records arrived in
+        if start > self.Y_step:
+            t0, Y = self.Y_step, self.Y
+        else:
+            t0 = max(t for t in self.snaps if t <= start)
+            Y = self.snaps[t0]
+        steps = sorted(t for t in set(self.resets) | set(self.rebases) if t >= start)
+        if start <= self.Y_step:
+            steps = sorted(set(steps) | {t0} | {t for t in self.snaps if t > t0})
+        for t in steps:
+            Y = self.net.advance(Y, t - t0)
+            self.snaps[t] = Y.copy()
+            Y = Y.copy()
+            self._touch(t, Y)
+            t0 = t
+        self.Y, self.Y_step = Y, t0
+        self._forget()
+
+    def _forget(self) -> None:
+        # keep the touches a non-stale record can still reach, and Y before the oldest
+        cutoff = self.s - self.H + 2
+        base = max((t for t in self.snaps if t <= cutoff), default=None)
+        if base is None:
+            return
+        for kept in (self.snaps, self.resets, self.rebases):
+            for old in [t for t in kept if t < base]:
                 del kept[old]

@@ -9,8 +9,9 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from protocol.errors import TheoryError
-from protocol.matrices import closed_loop_eigs, nonzero_laplacian_eigs, pi_matrix
+from protocol.matrices import closed_loop_eigs, hops, nonzero_laplacian_eigs, pi_matrix
 from protocol.scenario import Scenario
+from protocol.threads import one_blas_thread
 
 # Step 3 needs c > 1 / min Re lambda_k; this margin matches the 1.1 factor of the paper's example
 DEFAULT_C_MARGIN = 1.1
@@ -28,19 +29,9 @@ def stabilizable(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> bool:
 
 def spanning_tree_roots(adj: np.ndarray) -> list[int]:
     """0-based roots r from which every agent is reached (j -> i when a_ij > 0)."""
-    N = adj.shape[0]
-    roots = []
-    for r in range(N):
-        seen, frontier = {r}, [r]
-        while frontier:
-            j = frontier.pop()
-            for i in np.flatnonzero(adj[:, j] > 0):
-                if int(i) not in seen:
-                    seen.add(int(i))
-                    frontier.append(int(i))
-        if len(seen) == N:
-            roots.append(r)
-    return roots
+    # r reaches i along j -> i: i is upstream of r in the transposed graph
+    reach = np.isfinite(hops(adj.T))
+    return [int(r) for r in np.flatnonzero(reach.all(axis=1))]
 
 
 def design_gain(A: np.ndarray, B: np.ndarray, adj: np.ndarray, c: float | None = None
@@ -87,6 +78,11 @@ def resolve_gain(sc: Scenario) -> Scenario:
 
 def check(sc: Scenario) -> CheckReport:
     """Assumption 1, Theorem 1 and the alpha bound; the gain designed if omitted."""
+    with one_blas_thread():
+        return _check(sc)
+
+
+def _check(sc: Scenario) -> CheckReport:
     designed = sc.system.K is None
     sc = resolve_gain(sc)
     A, B, K, adj = sc.system.A, sc.system.B, sc.system.K, sc.graph.adjacency

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.matrices import block_of, others
+from protocol.matrices import block_of, hops, others
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,17 +29,8 @@ class HandshakeMsg:
 
 def upstream_distances(adj: np.ndarray, i: int) -> dict[int, int]:
     """Shortest path length from every agent upstream of i to i (0-based)."""
-    dist, frontier = {i: 0}, [i]
-    while frontier:
-        nxt = []
-        for q in frontier:
-            for j in np.flatnonzero(adj[q] > 0):
-                if int(j) not in dist:
-                    dist[int(j)] = dist[q] + 1
-                    nxt.append(int(j))
-        frontier = nxt
-    del dist[i]
-    return dist
+    dist = hops(adj, i)
+    return {int(j): int(dist[j]) for j in np.flatnonzero(np.isfinite(dist)) if j != i}
 
 
 def handshake_rounds(adj: np.ndarray, init: str, has_theta: bool) -> int:
@@ -48,8 +39,8 @@ def handshake_rounds(adj: np.ndarray, init: str, has_theta: bool) -> int:
         return 0
     if init == "neighbors":
         return 1
-    depth = [max(upstream_distances(adj, i).values(), default=1) for i in range(adj.shape[0])]
-    return max(max(depth), 1)
+    dist = hops(adj)
+    return max(int(np.max(dist, where=np.isfinite(dist), initial=1)), 1)
 
 
 class Handshake:
@@ -101,20 +92,22 @@ class Handshake:
     def advance(self) -> None:
         """Use the current round's messages and move to the next round."""
         msgs = self.inbox.pop(self.round, {})
-        known_before = list(self.known)
-        n = self.n
+        # first source wins (in-neighbours in order, j's own block before its relayed
+        # ones), and a block known before this round is never rewritten
+        free = ~np.array(self.known, dtype=bool)
+        theta = self.theta.reshape(self.N - 1, self.n)
         for j in self.in_nb:
             msg = msgs[j]
             diff = self.x0 - msg.x0
-            self._fill(block_of(self.k, j), diff, known_before)
-            for b_jp, p in enumerate(others(self.N, j)):
-                if p != self.k and msg.known[b_jp]:
-                    self._fill(block_of(self.k, int(p)), diff + msg.theta[b_jp * n:(b_jp + 1) * n],
-                               known_before)
+            own = block_of(self.k, j)
+            if free[own]:
+                theta[own], free[own] = diff, False
+            # j's blocks p != i, as blocks of theta_i
+            src = np.flatnonzero(np.array(msg.known, dtype=bool) & (others(self.N, j) != self.k))
+            dst = others(self.N, j)[src]
+            dst = dst - (dst > self.k)
+            take = free[dst]
+            theta[dst[take]] = diff + np.reshape(msg.theta, (self.N - 1, self.n))[src[take]]
+            free[dst[take]] = False
+        self.known = [not f for f in free.tolist()]
         self.round += 1
-
-    def _fill(self, block: int, value: np.ndarray, known_before: list[bool]) -> None:
-        # first source wins, and a block known before this round is never rewritten
-        if not known_before[block] and not self.known[block]:
-            self.theta[block * self.n:(block + 1) * self.n] = value
-            self.known[block] = True

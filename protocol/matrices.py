@@ -7,11 +7,19 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import expm
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
 
 
 def others(N: int, i: int) -> np.ndarray:
     """Indices ``p != i`` in ascending order: the block order of ``theta_i``."""
-    return np.array([p for p in range(N) if p != i], dtype=int)
+    return np.delete(np.arange(N), i)
+
+
+def hops(adj: np.ndarray, i: int | None = None) -> np.ndarray:
+    """Path lengths along ``q -> j`` when ``a_qj > 0`` (to the agents upstream of q), from
+    agent i or (i None) from every agent; ``inf`` where there is no path."""
+    return shortest_path(csr_matrix(adj > 0), unweighted=True, directed=True, indices=i)
 
 
 def block_of(i: int, p: int) -> int:

@@ -5,6 +5,9 @@ predictor rules, ``[x_j]`` under the zero-input rules. Its prediction one step
 ahead is ``record_step(j) @ zeta_j``; the predictor ``thetahat_i`` advances by
 ``theta_step(i)``. Every map is exact: an ``expm`` of the paper's generator,
 or for ``predictor-zoh`` and ``predictor-rebase`` the sampled-data loop itself.
+The cores run all of them as one map of network vectors, ``net``
+(protocol/network.py); ``record_step`` and ``theta_step`` are the paper's form of it,
+kept for the tests that check the two agree.
 """
 
 from __future__ import annotations
@@ -14,7 +17,9 @@ from scipy.linalg import expm
 
 from protocol.design import resolve_gain
 from protocol.matrices import m_matrix, omega, zoh
+from protocol.network import NetworkMap
 from protocol.scenario import Scenario
+from protocol.threads import one_blas_thread
 
 PREDICTOR_RULES = ("predictor", "predictor-zoh", "predictor-rebase")
 # rules whose model is the sampled-data loop the agents run (Ad, Bd K), one step at a time
@@ -33,6 +38,10 @@ class Model:
     """
 
     def __init__(self, scenario: Scenario) -> None:
+        with one_blas_thread():
+            self._build(scenario)
+
+    def _build(self, scenario: Scenario) -> None:
         sc = resolve_gain(scenario)
         self.scenario = sc
         self.A, self.B, self.K = sc.system.A, sc.system.B, sc.system.K
@@ -48,6 +57,9 @@ class Model:
         # spectral norm so that c0, c1 keep the units of ||e_i||
         self.rebase = self.rule in REBASE_RULES
         self.error_map = self.K / np.linalg.norm(self.K, 2) if self.rebase else None
+        lap = np.diag(self.adj.sum(axis=1)) - self.adj if self.has_theta else None
+        self.net = NetworkMap(*self._pair(), lap, self.h, discrete=self.rule in ZOH_RULES,
+                              steps=sc.run.steps)
 
     @property
     def has_theta(self) -> bool:

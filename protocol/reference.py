@@ -11,6 +11,7 @@ from protocol.core import AgentCore, Record
 from protocol.handshake import Handshake, handshake_rounds
 from protocol.model import Model
 from protocol.scenario import Scenario
+from protocol.threads import one_blas_thread
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,6 +98,10 @@ class Reference:
 
     def run(self) -> tuple[dict, Trace]:
         """Run to the horizon; return the summary dict and the trace."""
+        with one_blas_thread():
+            return self._run()
+
+    def _run(self) -> tuple[dict, Trace]:
         sc, model = self.scenario, self.model
         N, n, S = model.N, model.n, sc.run.steps
         cores = [AgentCore(model, i + 1) for i in range(N)]

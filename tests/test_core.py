@@ -89,7 +89,7 @@ def test_late_record_leaves_predictor_where_on_time_one_would(paper, k):
     _run([on_time, late], 1)
     assert late.counters.late == 1 and on_time.counters.late == 0
     np.testing.assert_allclose(late.theta, on_time.theta, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(late.recv[4], on_time.recv[4], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(late.predicted(4), on_time.predicted(4), rtol=1e-12, atol=1e-14)
 
 
 def test_records_out_of_order_replay_in_stamp_order(paper):
@@ -116,6 +116,30 @@ def test_records_out_of_order_replay_in_stamp_order(paper):
     np.testing.assert_allclose(me.theta, expected, rtol=1e-10, atol=1e-12)
 
 
+def test_late_record_across_a_rebase_keeps_the_rebase(paper):
+    """predictor-rebase: a record stamped before an own event arrives after it; the replay
+    resets at the stamp and re-adds the event's re-base, in stamp order."""
+    rng = np.random.default_rng(11)
+    me = _receiver(paper.with_rule("predictor-rebase"))
+    size, n, tau = me.model.theta_size, 2, 30
+    _run([me], tau - 1)
+    theta = me.theta.copy()              # thetahat(tau - 1)
+    rec = _fake(5, 1, tau, rng, size)
+    _run([me], 5)
+    me.fresh_record()                    # own event at tau + 4: re-based
+    assert np.abs(me.rebases[tau + 4]).max() > 0
+    _run([me], 5)
+    me.receive(rec)
+    _run([me], 1)
+    assert me.counters.late == 1
+    step = me.model.theta_step(0)
+    for t in range(tau, me.s + 1):       # every re-base (also of events the trigger made)
+        theta = step @ theta + me.rebases.get(t, 0)
+        if t == tau:
+            theta[block_of(0, 4) * n:][:n] = me.hist_x[tau] - rec.x
+    np.testing.assert_allclose(me.theta, theta, rtol=1e-10, atol=1e-12)
+
+
 def test_refetched_older_record_still_resets_its_stamp(paper):
     """A record lost and refetched after a newer one of the same sender: the newer one
     keeps the predictor of that sender, the older one still owes thetahat its reset."""
@@ -132,7 +156,7 @@ def test_refetched_older_record_still_resets_its_stamp(paper):
     refetch.receive(older)                 # arrives one step after the newer one
     _run([both, refetch, lost], 1)
     assert refetch.counters.superseded == 1 and not any(c.counters.events for c in (both, refetch))
-    np.testing.assert_allclose(refetch.recv[4], both.recv[4], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(refetch.predicted(4), both.predicted(4), rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(refetch.theta, both.theta, rtol=1e-12, atol=1e-14)
     # the older reset matters: without it thetahat differs
     assert np.abs(lost.theta - both.theta).max() > 1e-6

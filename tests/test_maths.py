@@ -118,3 +118,54 @@ def test_settle_time_is_the_last_crossing_of_the_level():
     assert settle_time(err, 0.1, 0.01) == pytest.approx(0.4)
     assert settle_time(err[:4], 0.1, 0.01) is None
     assert settle_time(err[4:], 0.1, 0.01) == 0.0
+
+
+def _network_model(rule: str, seed: int = 13):
+    import dataclasses
+
+    from protocol.model import Model
+    from protocol.scenario import GraphSpec, load
+    from tests.conftest import SCENARIOS
+
+    rng = np.random.default_rng(seed)
+    sc = load(SCENARIOS / "paper.toml").with_rule(rule)
+    adj = random_graph(7, rng)
+    sc = dataclasses.replace(sc, graph=GraphSpec(adj), x0=rng.standard_normal((7, 2)))
+    return Model(sc), rng
+
+
+@pytest.mark.parametrize("rule", ["predictor", "predictor-zoh"])
+def test_one_network_map_is_every_record_map_and_predictor_map(rule):
+    """expm(M_j h) zeta_j and expm(Omega_j h) theta_j are F X_j in agent j's coordinates."""
+    model, rng = _network_model(rule)
+    net, N, n = model.net, model.N, model.n
+    for j in range(N):
+        x, theta = rng.standard_normal(n), rng.standard_normal((N - 1) * n)
+        X1 = net.F @ net.from_record(j, x, theta)
+        zeta1 = model.record_step(j) @ np.concatenate([x, theta])
+        assert np.abs(zeta1[:n] - X1[net.slot(j)]).max() < 1e-14
+        assert np.abs(zeta1[n:] - net.theta_of(j, X1)).max() < 1e-14
+        # thetahat_j alone: the lower-right block of the record map, whatever x_j is
+        assert np.abs(model.theta_step(j) - model.record_step(j)[n:, n:]).max() < 1e-14
+        X1_other = net.F @ net.from_record(j, rng.standard_normal(n), theta)
+        assert np.abs(model.theta_step(j) @ theta - net.theta_of(j, X1_other)).max() < 1e-13
+
+
+@pytest.mark.parametrize("rule", ["predictor", "predictor-rebase"])
+def test_look_ahead_rows_and_powers_predict_the_network_vector(rule):
+    from protocol.network import Track
+
+    model, rng = _network_model(rule)
+    net = model.net
+    X = rng.standard_normal(net.size)
+    ahead = (net.rows(2) @ X).reshape(net.K, net.n)
+    Xk = X
+    for k in range(net.K):
+        Xk = net.F @ Xk
+        assert np.abs(ahead[k] - Xk[net.slot(2)]).max() < 1e-13 * max(1.0, np.abs(Xk).max())
+    np.testing.assert_allclose(net.advance(X, 37), np.linalg.matrix_power(net.F, 37) @ X,
+                               rtol=1e-12, atol=1e-13)
+    # a record's predictions do not depend on when it is read: stepwise or in one jump
+    step_by_step, jump = Track.start(net, 2, 5, X), Track.start(net, 2, 5, X)
+    seen = [step_by_step.at(net, s).copy() for s in range(5, 5 + 3 * net.K + 2)]
+    np.testing.assert_array_equal(jump.at(net, 5 + 3 * net.K + 1), seen[-1])

@@ -1,0 +1,174 @@
+"""Records and predictors as network vectors: one map for every agent, looked up ahead.
+
+The record of agent j, ``zeta_j = [x_j; theta_j]`` with ``theta_jp = x_j - x_p``, is
+the same information as a *network vector* ``X`` (N n entries, a predicted state for
+every agent): ``X_j = x_j``, ``X_p = x_j - theta_jp``. The predicted differences are
+closed under the protocol, so every record and every ``thetahat_i`` evolves by ONE map
+of the whole network: ``F = expm((I_N kron A + L kron BK) h)`` for ``predictor`` and
+``F = I_N kron Ad + L kron Bd K`` for the sampled-data rules, whereas ``expm(M_j h)``
+and ``expm(Omega_j h)`` are that map seen in agent j's coordinates
+(tests/test_maths.py checks the residual). Under the zero-input rules a record is
+``x_j`` alone and ``F = expm(A h)``.
+
+A receiver needs only ``xhat_j``: the next ``K`` steps of it are one product of the
+precomputed block ``[E_j F; ...; E_j F^K]`` with ``X`` (:class:`Track`); a state-only
+record is simply iterated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from protocol.matrices import others
+from protocol.threads import one_blas_thread
+
+# bytes of look-ahead rows for all N agents together (the reference holds all of them,
+# an agent only its own and its in-neighbours')
+AHEAD_BUDGET = 64 * 2**20
+AHEAD_MAX = 64
+
+
+def ahead_steps(N: int, size: int, n: int, steps: int, budget: int = AHEAD_BUDGET) -> int:
+    """Look-ahead ``K``, a power of two: near ``sqrt(steps / n)``, within ``AHEAD_MAX``
+    and within ``budget`` bytes for the rows of N agents (``N K n size`` floats).
+
+    A record's rows cost ``K n size^2`` once; advancing it costs ``size^2`` every K
+    steps: over ``steps`` steps the sum is least at ``K = sqrt(steps / n)``.
+    """
+    target = max(1.0, np.sqrt(steps / n))
+    k = 1
+    while (2 * k <= AHEAD_MAX and 2 * k <= target * np.sqrt(2)
+           and N * 2 * k * n * size * 8 <= budget):
+        k *= 2
+    return k
+
+
+class NetworkMap:
+    """The one-step map ``F`` of network vectors, its powers and look-ahead rows.
+
+    Parameters
+    ----------
+    A, BK : ndarray
+        The loop's pair: ``(A, BK)`` (continuous) or ``(Ad, Bd K)`` (``discrete``).
+    lap : ndarray or None
+        Laplacian ``L``; None for records without ``thetahat`` (state only).
+    h : float
+        Step.
+    discrete : bool
+        Whether ``(A, BK)`` is already the one-step pair.
+    steps : int
+        Steps of the run (chooses the look-ahead).
+    """
+
+    def __init__(self, A: np.ndarray, BK: np.ndarray, lap: np.ndarray | None, h: float,
+                 discrete: bool, steps: int) -> None:
+        self.n = A.shape[0]
+        self.N = 1 if lap is None else lap.shape[0]
+        self.with_theta = lap is not None
+        if lap is None:
+            self.F = A if discrete else expm(A * h)
+        elif discrete:
+            self.F = np.kron(np.eye(self.N), A) + np.kron(lap, BK)
+        else:
+            self.F = expm((np.kron(np.eye(self.N), A) + np.kron(lap, BK)) * h)
+        self.size = self.F.shape[0]
+        self.K = ahead_steps(self.N, self.size, self.n, steps)
+        self._powers = [self.F]
+        self._rows: dict[int, np.ndarray] = {}
+
+    # ---- powers -----------------------------------------------------------------
+    def power(self, m: int) -> np.ndarray:
+        """``F^(2^m)``, by repeated squaring (the same products in every process)."""
+        if len(self._powers) <= m:
+            with one_blas_thread():
+                while len(self._powers) <= m:
+                    last = self._powers[-1]
+                    self._powers.append(last @ last)
+        return self._powers[m]
+
+    def advance(self, X: np.ndarray, steps: int) -> np.ndarray:
+        """``F^steps X`` with one product per set bit of ``steps``."""
+        m = 0
+        while steps:
+            if steps & 1:
+                X = self.power(m) @ X
+            steps >>= 1
+            m += 1
+        return X
+
+    # ---- look-ahead ---------------------------------------------------------------
+    def slot(self, j: int) -> slice:
+        """Rows of agent j's predicted state inside a network vector."""
+        b = j * self.n if self.with_theta else 0
+        return slice(b, b + self.n)
+
+    def rows(self, j: int) -> np.ndarray:
+        """``[E_j F; E_j F^2; ...; E_j F^K]`` (K n x size), by doubling, cached."""
+        if j not in self._rows:
+            r = self.F[self.slot(j)]
+            with one_blas_thread():
+                for m in range(self.K.bit_length() - 1):
+                    r = np.vstack([r, r @ self.power(m)])
+            self._rows[j] = r
+        return self._rows[j]
+
+    # ---- coordinates ----------------------------------------------------------------
+    def from_record(self, j: int, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The network vector of agent j's record ``[x; theta]``."""
+        if not self.with_theta:
+            return np.array(x, dtype=float)
+        X = np.empty((self.N, self.n))
+        X[j] = x
+        X[others(self.N, j)] = x - np.reshape(theta, (self.N - 1, self.n))
+        return X.ravel()
+
+    def theta_of(self, j: int, X: np.ndarray) -> np.ndarray:
+        """Agent j's ``theta`` from a network vector: ``X_j - X_p`` over p != j."""
+        Xm = X.reshape(self.N, self.n)
+        return (Xm[j] - Xm[others(self.N, j)]).ravel()
+
+
+@dataclass
+class Track:
+    """The prediction of one record: ``xhat_j`` at any step from its stamp on.
+
+    ``X`` is the network vector at step ``base`` (a multiple of K steps after the
+    stamp, so a record gives the same predictions whenever it arrives); ``ahead`` holds
+    ``xhat_j`` at ``base + 1 .. base + K``.
+    """
+
+    j: int
+    base: int
+    X: np.ndarray
+    ahead: np.ndarray | None
+
+    @classmethod
+    def start(cls, net: NetworkMap, j: int, step: int, X: np.ndarray) -> "Track":
+        if not net.with_theta:
+            return cls(j, step, X, None)
+        return cls(j, step, X, (net.rows(j) @ X).reshape(net.K, net.n))
+
+    def at(self, net: NetworkMap, s: int) -> np.ndarray:
+        """``xhat_j`` at step ``s >= base``."""
+        d = s - self.base
+        if d == 0:
+            return self.X[net.slot(self.j)]
+        if not net.with_theta:
+            # a state-only record costs an n x n product a step: iterate it, as a step would
+            for _ in range(d):
+                self.X = net.F @ self.X
+            self.base = s
+            return self.X
+        if d > net.K:
+            blocks = (d - 1) // net.K
+            FK = net.power(net.K.bit_length() - 1)
+            X = self.X
+            for _ in range(blocks):
+                X = FK @ X
+            self.X, self.base = X, self.base + blocks * net.K
+            self.ahead = (net.rows(self.j) @ X).reshape(net.K, net.n)
+            d = s - self.base
+        return self.ahead[d - 1]
