@@ -1,6 +1,6 @@
 """Cost of one agent-core step (advance + control), median microseconds, n = 2.
 
-Usage: python bench/core_step.py [--steps 2000]
+Usage: python bench/core_step.py [--steps 2000] [--sizes 6,20,50,100,200]
 Random directed graphs with a spanning tree (about 3 in-neighbours per agent),
 the paper's oscillator, K from the gain design, predictor rule. The step cost
 of one agent is what a real-time agent pays per boundary.
@@ -55,11 +55,12 @@ def measure(N: int, rule: str, steps: int) -> tuple[float, float, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--sizes", default="6,20,50,100,200")
     args = ap.parse_args()
     print(f"{'N':>4} {'rule':>14} {'in-nbrs':>7} {'median us':>10} {'p99 us':>8} {'vs N=6':>7}")
     for rule in ("predictor", "zero-input"):
         base = None
-        for N in (6, 20, 50, 100):
+        for N in (int(v) for v in args.sizes.split(",")):
             med, p99, k = measure(N, rule, args.steps)
             base = base or med
             print(f"{N:>4} {rule:>14} {k:>7} {med:>10.1f} {p99:>8.1f} {med / base:>7.2f}")

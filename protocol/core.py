@@ -243,9 +243,10 @@ class AgentCore:
         self._replay(self.s)
 
     def _control(self) -> None:
-        acc = self.degree * self.xhat()
+        net, s, recv = self.net, self.s, self.recv
+        acc = self.degree * self.own.at(net, s)
         for j, a in self.weights.items():
-            acc = acc - a * self.predicted(j)
+            acc -= a * recv[j].at(net, s)
         self.u = self.model.K @ acc
 
     def _apply_due(self, due: int) -> None:

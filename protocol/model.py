@@ -12,6 +12,8 @@ kept for the tests that check the two agree.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -99,9 +101,10 @@ class Model:
     def trigger_error(self, e: np.ndarray) -> float:
         """What the trigger compares with the threshold: ``||e_i||``, or under
         ``predictor-rebase`` ``||K e_i|| / ||K||`` (spectral norm)."""
-        if self.error_map is None:
-            return float(np.linalg.norm(e))
-        return float(np.linalg.norm(self.error_map @ e))
+        # sqrt(e . e) is what np.linalg.norm computes for a real vector, without its checks
+        if self.error_map is not None:
+            e = self.error_map @ e
+        return math.sqrt(e @ e)
 
     def threshold(self, step: int) -> float:
         """Trigger threshold ``c0 + c1 exp(-alpha t)`` at boundary ``step``."""

@@ -27,18 +27,21 @@ from protocol.threads import one_blas_thread
 
 # bytes of look-ahead rows for all N agents together (the reference holds all of them,
 # an agent only its own and its in-neighbours')
-AHEAD_BUDGET = 64 * 2**20
+AHEAD_BUDGET = 160 * 2**20
 AHEAD_MAX = 64
 
 
-def ahead_steps(N: int, size: int, n: int, steps: int, budget: int = AHEAD_BUDGET) -> int:
-    """Look-ahead ``K``, a power of two: near ``sqrt(steps / n)``, within ``AHEAD_MAX``
-    and within ``budget`` bytes for the rows of N agents (``N K n size`` floats).
+def ahead_steps(N: int, size: int, n: int, steps: int, readers: float,
+                budget: int = AHEAD_BUDGET) -> int:
+    """Look-ahead ``K``, a power of two: near ``sqrt(readers steps / n)``, within
+    ``AHEAD_MAX`` and within ``budget`` bytes for the rows of N agents (``N K n size`` floats).
 
-    A record's rows cost ``K n size^2`` once; advancing it costs ``size^2`` every K
-    steps: over ``steps`` steps the sum is least at ``K = sqrt(steps / n)``.
+    Agent j's rows cost ``K n size^2`` once (in the reference, once for all ``readers`` of
+    its records: j itself and its out-neighbours); each reader advances the record by
+    ``size^2`` every K steps: over ``steps`` steps the sum is least at
+    ``K = sqrt(readers steps / n)``.
     """
-    target = max(1.0, np.sqrt(steps / n))
+    target = max(1.0, np.sqrt(readers * steps / n))
     k = 1
     while (2 * k <= AHEAD_MAX and 2 * k <= target * np.sqrt(2)
            and N * 2 * k * n * size * 8 <= budget):
@@ -75,7 +78,8 @@ class NetworkMap:
         else:
             self.F = expm((np.kron(np.eye(self.N), A) + np.kron(lap, BK)) * h)
         self.size = self.F.shape[0]
-        self.K = ahead_steps(self.N, self.size, self.n, steps)
+        readers = 1.0 if lap is None else 1.0 + np.count_nonzero(lap - np.diag(np.diag(lap))) / self.N
+        self.K = ahead_steps(self.N, self.size, self.n, steps, readers)
         self._powers = [self.F]
         self._rows: dict[int, np.ndarray] = {}
 
@@ -154,14 +158,18 @@ class Track:
     def at(self, net: NetworkMap, s: int) -> np.ndarray:
         """``xhat_j`` at step ``s >= base``."""
         d = s - self.base
+        if self.ahead is None:
+            # a state-only record costs an n x n product a step: iterate it, as a step would
+            if d:
+                X, F = self.X, net.F
+                for _ in range(d):
+                    X = F @ X
+                self.X, self.base = X, s
+            return self.X
+        if 0 < d <= net.K:
+            return self.ahead[d - 1]
         if d == 0:
             return self.X[net.slot(self.j)]
-        if not net.with_theta:
-            # a state-only record costs an n x n product a step: iterate it, as a step would
-            for _ in range(d):
-                self.X = net.F @ self.X
-            self.base = s
-            return self.X
         if d > net.K:
             blocks = (d - 1) // net.K
             FK = net.power(net.K.bit_length() - 1)
