@@ -1,9 +1,11 @@
 """The reference simulator at scale: wall time, CPU, max RSS and events of ``etcnet simulate``.
 
-Usage: python bench/reference_scale.py [--cases 200:2,500:1] [--before REV] [--before-timeout 400]
+Usage: python bench/reference_scale.py [--cases 200:2,500:1] [--c1 0.6] [--before REV]
+                                      [--before-timeout 400]
 
 Each case ``N:T`` is a random digraph with a spanning tree (``bench/realtime.py``'s
-``random_scenario``, predictor rule, h = 0.01 s) run by ``etcnet simulate --json`` in a child
+``random_scenario``, predictor rule, h = 0.01 s, threshold ``c1`` 0.6 unless ``--c1``: at 0.6
+these runs have no event after t = 0, at 0.05 they have many) run by ``etcnet simulate --json`` in a child
 process; its CPU and maximum resident set come from ``os.wait4`` of that child. With
 ``--before REV``, the same scenario is also run by the code of git revision REV (its
 ``protocol/`` and ``supervisor/``, extracted to a temporary folder), side by side, with
@@ -68,6 +70,7 @@ def row(label: str, r: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--cases", default="200:2,500:1", help="N:T pairs")
+    ap.add_argument("--c1", type=float, default=0.6, help="threshold c1 of the scenarios")
     ap.add_argument("--before", help="git revision to run side by side")
     ap.add_argument("--before-timeout", type=float, default=400.0)
     a = ap.parse_args()
@@ -81,7 +84,7 @@ def main() -> None:
             old = extract(a.before, Path(tmp) / "before")
         for N, T in cases:
             sc = Path(tmp) / f"random{N}.toml"
-            sc.write_text(random_scenario(N, T))
+            sc.write_text(random_scenario(N, T).replace("c1 = 0.6", f"c1 = {a.c1}"))
             now = simulate(sc, REPO, 3600, Path(tmp) / "now.json")
             print(f"{N:>4} {T:>4g} {row('this', now)}", flush=True)
             if old is None:

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
+
+from protocol.threads import one_blas_thread
 
 
 def others(N: int, i: int) -> np.ndarray:
@@ -18,8 +18,19 @@ def others(N: int, i: int) -> np.ndarray:
 
 def hops(adj: np.ndarray, i: int | None = None) -> np.ndarray:
     """Path lengths along ``q -> j`` when ``a_qj > 0`` (to the agents upstream of q), from
-    agent i or (i None) from every agent; ``inf`` where there is no path."""
-    return shortest_path(csr_matrix(adj > 0), unweighted=True, directed=True, indices=i)
+    agent i (a vector) or, i None, from every agent (row q for agent q); ``inf`` where there
+    is no path. Breadth first, one frontier product per level."""
+    step = (adj > 0).astype(float)
+    frontier = np.eye(adj.shape[0]) if i is None else np.eye(adj.shape[0])[i]
+    dist = np.where(frontier > 0, 0.0, np.inf)
+    level = 0
+    with one_blas_thread():
+        while frontier.any():
+            level += 1
+            reached = (frontier @ step > 0) & np.isinf(dist)
+            dist[reached] = level
+            frontier = reached.astype(float)
+    return dist
 
 
 def block_of(i: int, p: int) -> int:
