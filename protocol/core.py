@@ -17,6 +17,8 @@ from protocol.model import Model
 from protocol.network import Track
 
 DEFAULT_HISTORY = 1024
+# disturbance samples drawn at once: the same stream as one draw per step, fewer calls
+NOISE_BATCH = 256
 # rebuilt from the scenario on restore, not checkpointed
 _REBUILT = ("model", "net", "weights", "in_nb", "in_blocks", "other_blocks")
 
@@ -80,6 +82,8 @@ class AgentCore:
         self.sigma = sc.run.sigma
         self.periodic = sc.trigger.rule == "periodic"
         self.rng = np.random.default_rng([sc.run.seed, agent_id])
+        self.noise_scale = self.sigma * np.sqrt(self.h)
+        self.noise = np.zeros((0, self.n))
         self.in_nb = sc.graph.in_neighbours(self.k)
         self.weights = {j: float(model.adj[self.k, j]) for j in self.in_nb}
         self.degree = sum(self.weights.values())
@@ -205,14 +209,21 @@ class AgentCore:
         self.threshold = self.model.threshold(self.s)
 
     def _plant_and_predictors(self) -> None:
+        # ndarray.dot: the same BLAS product as @ with a third of its call overhead
         m = self.model
-        x = m.Ad @ self.x + m.Bd @ self.u
+        x = m.Ad.dot(self.x) + m.Bd.dot(self.u)
         if self.sigma > 0:
-            x = x + self.sigma * np.sqrt(self.h) * self.rng.standard_normal(self.n)
+            x = x + self.noise_scale * self._draw()
         self.x = x
         self.s += 1
         # the predictors run lazily: records are looked up, thetahat_i advanced when read
         self.hist_x[self.s % self.H] = x
+
+    def _draw(self) -> np.ndarray:
+        if not len(self.noise):
+            self.noise = self.rng.standard_normal((NOISE_BATCH, self.n))
+        z, self.noise = self.noise[0], self.noise[1:]
+        return z
 
     def _track(self, rec: Record) -> Track:
         X = self.net.from_record(rec.agent - 1, rec.x, rec.theta)
@@ -247,9 +258,11 @@ class AgentCore:
         acc = self.degree * self.own.at(net, s)
         for j, a in self.weights.items():
             acc -= a * recv[j].at(net, s)
-        self.u = self.model.K @ acc
+        self.u = self.model.K.dot(acc)
 
     def _apply_due(self, due: int) -> None:
+        if not self.pending:
+            return
         ready = [r for r in self.pending if r.step <= due]
         if not ready:
             return

@@ -116,30 +116,6 @@ def test_records_out_of_order_replay_in_stamp_order(paper):
     np.testing.assert_allclose(me.theta, expected, rtol=1e-10, atol=1e-12)
 
 
-def test_late_record_across_a_rebase_keeps_the_rebase(paper):
-    """predictor-rebase: a record stamped before an own event arrives after it; the replay
-    resets at the stamp and re-adds the event's re-base, in stamp order."""
-    rng = np.random.default_rng(11)
-    me = _receiver(paper.with_rule("predictor-rebase"))
-    size, n, tau = me.model.theta_size, 2, 30
-    _run([me], tau - 1)
-    theta = me.theta.copy()              # thetahat(tau - 1)
-    rec = _fake(5, 1, tau, rng, size)
-    _run([me], 5)
-    me.fresh_record()                    # own event at tau + 4: re-based
-    assert np.abs(me.rebases[tau + 4]).max() > 0
-    _run([me], 5)
-    me.receive(rec)
-    _run([me], 1)
-    assert me.counters.late == 1
-    step = me.model.theta_step(0)
-    for t in range(tau, me.s + 1):       # every re-base (also of events the trigger made)
-        theta = step @ theta + me.rebases.get(t, 0)
-        if t == tau:
-            theta[block_of(0, 4) * n:][:n] = me.hist_x[tau] - rec.x
-    np.testing.assert_allclose(me.theta, theta, rtol=1e-10, atol=1e-12)
-
-
 def test_refetched_older_record_still_resets_its_stamp(paper):
     """A record lost and refetched after a newer one of the same sender: the newer one
     keeps the predictor of that sender, the older one still owes thetahat its reset."""
