@@ -226,8 +226,9 @@ class AgentCore:
         return z
 
     def _track(self, rec: Record) -> Track:
-        X = self.net.from_record(rec.agent - 1, rec.x, rec.theta)
-        return Track.start(self.net, rec.agent - 1, rec.step, X)
+        j = rec.agent - 1
+        X = self.net.from_record(j, rec.x, rec.theta)
+        return Track.start(self.net, j, rec.step, X, phase=(self.k + j) % self.net.K)
 
     def _event(self) -> Record:
         self.seq += 1

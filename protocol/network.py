@@ -139,21 +139,27 @@ class NetworkMap:
 class Track:
     """The prediction of one record: ``xhat_j`` at any step from its stamp on.
 
-    ``X`` is the network vector at step ``base`` (a multiple of K steps after the
-    stamp, so a record gives the same predictions whenever it arrives); ``ahead`` holds
-    ``xhat_j`` at ``base + 1 .. base + K``.
+    ``X`` is the network vector at step ``base``, the stamp or a block boundary (a step
+    ``t`` with ``t = phase mod K``); ``ahead`` holds ``xhat_j`` at ``base + 1 .. end``, up to
+    the next boundary. Boundaries depend only on the stamp and the phase, so a record gives
+    the same predictions whenever it arrives; a phase per (receiver, sender) spreads the
+    advances of an agent's records over the K steps (all records of t = 0 would otherwise
+    advance at the same steps).
     """
 
     j: int
+    phase: int
     base: int
+    end: int
     X: np.ndarray
     ahead: np.ndarray | None
 
     @classmethod
-    def start(cls, net: NetworkMap, j: int, step: int, X: np.ndarray) -> "Track":
+    def start(cls, net: NetworkMap, j: int, step: int, X: np.ndarray, phase: int = 0) -> "Track":
         if not net.with_theta:
-            return cls(j, step, X, None)
-        return cls(j, step, X, (net.rows(j) @ X).reshape(net.K, net.n))
+            return cls(j, 0, step, step, X, None)
+        end = step + (phase - step - 1) % net.K + 1
+        return cls(j, phase, step, end, X, (net.rows(j) @ X).reshape(net.K, net.n))
 
     def at(self, net: NetworkMap, s: int) -> np.ndarray:
         """``xhat_j`` at step ``s >= base``."""
@@ -166,17 +172,17 @@ class Track:
                     X = F @ X
                 self.X, self.base = X, s
             return self.X
-        if 0 < d <= net.K:
+        if 0 < d and s <= self.end:
             return self.ahead[d - 1]
         if d == 0:
             return self.X[net.slot(self.j)]
-        if d > net.K:
-            blocks = (d - 1) // net.K
-            FK = net.power(net.K.bit_length() - 1)
-            X = self.X
-            for _ in range(blocks):
-                X = FK @ X
-            self.X, self.base = X, self.base + blocks * net.K
-            self.ahead = (net.rows(self.j) @ X).reshape(net.K, net.n)
-            d = s - self.base
-        return self.ahead[d - 1]
+        # past the block: move to the last boundary before s, one block at a time
+        X = net.advance(self.X, self.end - self.base)
+        FK = net.power(net.K.bit_length() - 1)
+        base = self.end
+        while base + net.K < s:
+            X = FK @ X
+            base += net.K
+        self.X, self.base, self.end = X, base, base + net.K
+        self.ahead = (net.rows(self.j) @ X).reshape(net.K, net.n)
+        return self.ahead[s - base - 1]

@@ -166,6 +166,11 @@ def test_look_ahead_rows_and_powers_predict_the_network_vector(rule):
     np.testing.assert_allclose(net.advance(X, 37), np.linalg.matrix_power(net.F, 37) @ X,
                                rtol=1e-12, atol=1e-13)
     # a record's predictions do not depend on when it is read: stepwise or in one jump
-    step_by_step, jump = Track.start(net, 2, 5, X), Track.start(net, 2, 5, X)
-    seen = [step_by_step.at(net, s).copy() for s in range(5, 5 + 3 * net.K + 2)]
-    np.testing.assert_array_equal(jump.at(net, 5 + 3 * net.K + 1), seen[-1])
+    for phase in (0, 3, net.K - 1):
+        step_by_step, jump = Track.start(net, 2, 5, X, phase), Track.start(net, 2, 5, X, phase)
+        seen = [step_by_step.at(net, s).copy() for s in range(5, 5 + 3 * net.K + 2)]
+        np.testing.assert_array_equal(jump.at(net, 5 + 3 * net.K + 1), seen[-1])
+        np.testing.assert_allclose(seen[-1], net.advance(X, 3 * net.K + 1)[net.slot(2)],
+                                   rtol=1e-12, atol=1e-13)
+        # its blocks end at the steps of its phase
+        assert (step_by_step.base - phase) % net.K == 0
