@@ -8,10 +8,29 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from protocol.threads import one_blas_thread
+
 
 def others(N: int, i: int) -> np.ndarray:
     """Indices ``p != i`` in ascending order: the block order of ``theta_i``."""
-    return np.array([p for p in range(N) if p != i], dtype=int)
+    return np.delete(np.arange(N), i)
+
+
+def hops(adj: np.ndarray, i: int | None = None) -> np.ndarray:
+    """Path lengths along ``q -> j`` when ``a_qj > 0`` (to the agents upstream of q), from
+    agent i (a vector) or, i None, from every agent (row q for agent q); ``inf`` where there
+    is no path. Breadth first, one frontier product per level."""
+    step = (adj > 0).astype(float)
+    frontier = np.eye(adj.shape[0]) if i is None else np.eye(adj.shape[0])[i]
+    dist = np.where(frontier > 0, 0.0, np.inf)
+    level = 0
+    with one_blas_thread():
+        while frontier.any():
+            level += 1
+            reached = (frontier @ step > 0) & np.isinf(dist)
+            dist[reached] = level
+            frontier = reached.astype(float)
+    return dist
 
 
 def block_of(i: int, p: int) -> int:

@@ -12,6 +12,7 @@ from protocol.core import AgentCore, Record
 from protocol.handshake import Handshake, handshake_rounds
 from protocol.model import Model
 from protocol.scenario import Scenario
+from protocol.threads import one_blas_thread
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,6 +102,10 @@ class Reference:
 
         ``progress``, if given, is called with 1 after every step (a progress bar's advance).
         """
+        with one_blas_thread():
+            return self._run(progress)
+
+    def _run(self, progress: Callable[[int], None] | None) -> tuple[dict, Trace]:
         sc, model = self.scenario, self.model
         N, n, S = model.N, model.n, sc.run.steps
         cores = [AgentCore(model, i + 1) for i in range(N)]

@@ -33,7 +33,8 @@ def main(args: argparse.Namespace) -> int:
         extra += found.router_settings()
         print(f"etcnet router: {found.N} agent users and the supervisor's in {found.folder}; "
               "access control on", flush=True)
-    conf = make_config("router", [], listen, args.config, args.cfg, extra)
+    # -e joins other routers: agents on either side reach each other through both
+    conf = make_config("router", args.connect, listen, args.config, args.cfg, extra)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
@@ -41,7 +42,8 @@ def main(args: argparse.Namespace) -> int:
     with zenoh.open(conf) as session:
         token = session.liveliness().declare_token(keys.router_alive())
         watch = None if args.exit_after_run is None else _exit_after(session, args.exit_after_run, done)
-        print(f"etcnet router: listening on {', '.join(listen)}", flush=True)
+        peers = f"; connected to {', '.join(args.connect)}" if args.connect else ""
+        print(f"etcnet router: listening on {', '.join(listen)}{peers}", flush=True)
         done.wait()
         if watch is not None:
             watch.undeclare()

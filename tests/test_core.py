@@ -89,7 +89,7 @@ def test_late_record_leaves_predictor_where_on_time_one_would(paper, k):
     _run([on_time, late], 1)
     assert late.counters.late == 1 and on_time.counters.late == 0
     np.testing.assert_allclose(late.theta, on_time.theta, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(late.recv[4], on_time.recv[4], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(late.predicted(4), on_time.predicted(4), rtol=1e-12, atol=1e-14)
 
 
 def test_records_out_of_order_replay_in_stamp_order(paper):
@@ -132,7 +132,7 @@ def test_refetched_older_record_still_resets_its_stamp(paper):
     refetch.receive(older)                 # arrives one step after the newer one
     _run([both, refetch, lost], 1)
     assert refetch.counters.superseded == 1 and not any(c.counters.events for c in (both, refetch))
-    np.testing.assert_allclose(refetch.recv[4], both.recv[4], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(refetch.predicted(4), both.predicted(4), rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(refetch.theta, both.theta, rtol=1e-12, atol=1e-14)
     # the older reset matters: without it thetahat differs
     assert np.abs(lost.theta - both.theta).max() > 1e-6

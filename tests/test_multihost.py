@@ -16,6 +16,7 @@ from tests.netns import HOSTS, ROUTER_PORT, Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
 
+
 def _bed(hosts=HOSTS):
     bed = Namespaces(hosts)
     try:
@@ -32,6 +33,24 @@ def _bed(hosts=HOSTS):
 @pytest.fixture
 def testbed():
     yield from _bed()
+
+
+@pytest.fixture
+def two_routers():
+    yield from _bed(("router", "router2", "agentsA", "agentsB", "super"))
+
+
+def test_two_routers_connected_to_each_other(two_routers, tmp_path):
+    # agents 1-3 and the supervisor on one router, agents 4-6 on a second one that connects to
+    # the first: every record between the halves crosses both routers
+    out = tmp_path / "run"
+    code, agents = run_across(two_routers, out, "tworouters1", scale=4)
+    assert code == 0 and agents == [0] * 6, (tmp_path / "tworouters1.log").read_text()[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["agents_lost"] == [] and s["consensus_error_final"] < 1e-2
+    assert_equal_to_reference(s)
+    two_routers.close()
+    assert_gone([p.pid for p in two_routers.procs])
 
 
 def test_paper_example_across_four_hosts(testbed, tmp_path):

@@ -43,7 +43,7 @@ def _noisy_receiver(agent_id: int = 1, c0: float = 0.001):
 
 def _step_until_event(me: AgentCore, limit: int = 500):
     for _ in range(limit):
-        theta_before = me.phi_theta @ me.theta
+        theta_before = me.model.theta_step(me.k) @ me.theta
         rec = me.advance()
         if rec is not None:
             return rec, theta_before
@@ -58,7 +58,7 @@ def test_event_rebases_in_neighbour_blocks_and_shifts_the_others_by_the_mean():
     blk = lambda v, p: v[block_of(me.k, p) * n:][:n]  # noqa: E731
     shifts = []
     for j in (3, 4, 5):
-        np.testing.assert_allclose(blk(rec.theta, j), me.x - me.recv[j][:n], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(blk(rec.theta, j), me.x - me.predicted(j), rtol=0, atol=1e-15)
         shifts.append(blk(rec.theta, j) - blk(before, j))
     assert np.abs(shifts).max() > 0
     for p in (1, 2):
@@ -71,7 +71,7 @@ def _from_scratch(me: AgentCore, theta0: np.ndarray) -> np.ndarray:
     """thetahat_i from t = 0 with every re-base and every reset in step order."""
     theta, n = theta0.copy(), me.n
     for t in range(1, me.s + 1):
-        theta = me.phi_theta @ theta
+        theta = me.model.theta_step(me.k) @ theta
         theta = theta + me.rebases.get(t, 0)
         for j, xj in sorted(me.resets.get(t, {}).items()):
             b = block_of(me.k, j) * n
