@@ -25,7 +25,8 @@ FIELDS = {"event": ("run", "agent", "seq", "step", "x", "theta"),
           "relay": ("run", "agent", "round", "x0", "theta", "known"),
           "status": ("run", "agent", "kind", "data"),
           "control": ("run", "kind", "data")}
-TOPIC_TYPE = {"event": "event", "handshake": "relay", "status": "status"}
+TOPIC_TYPE = {"event": "event", "handshake": "relay", "status": "status", "latest": "event",
+              "clock": "status"}
 COUNTERS = ("step", "events", "late", "stale", "superseded", "overruns", "rejected", "gaps",
             "refetched", "unrecovered", "queries", "duplicates", "supervisor_outages",
             "supervisor_lost")
@@ -130,6 +131,11 @@ class Listener:
             raise Bad("counters")
         if not isinstance(d["rejected"], dict) or not all(is_int(v) for v in d["rejected"].values()):
             raise Bad("counters: rejected")
+
+    def body_clock(self, d):
+        if not (is_real(d["clock"]) and abs(d["clock"] - time.time()) <= 86400):
+            raise Bad("clock: clock")
+        self.body_ready({**d, "hash": "0" * 16})
 
     def body_telemetry(self, d):
         self.counters(d)
@@ -247,7 +253,7 @@ def test_listener_from_the_document_decodes_every_message(tmp_path):
         try:
             session, decls = _listen(endpoint, run, q)
             try:
-                msgs = _collect(q, listener, proc)
+                msgs, probe = _collect(q, listener, session)
             finally:
                 for d in decls:
                     d.undeclare()
@@ -257,14 +263,21 @@ def test_listener_from_the_document_decodes_every_message(tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    _check_against_summary(msgs, json.loads((out / "summary.json").read_text()), N)
+    s = json.loads((out / "summary.json").read_text())
+    _check_against_summary(msgs, s, N)
+    # the refetched records are the bytes published, and agent 1 counted the bad query
+    published = {m["seq"]: m for m, _ in msgs if m["type"] == "event" and m["agent"] == 1}
+    assert all(msgpack.unpackb(data) == published[seq] for seq, data in probe.items())
+    assert s["rejected_per_agent"][0] == {"query": 1}
+    assert s["rejected"] == {"query": 1} and s["rejected_at_supervisor"] == {}
 
 
-def _collect(q, listener, proc):
-    """Every message until the stop, each decoded; the supervisor's token seen first."""
+def _collect(q, listener, session):
+    """Every message until the stop, each decoded; the supervisor's token seen first; the
+    queryables and tokens probed once the start is seen."""
     tag, key, present = _next(q, 60, "the supervisor's liveliness token")
     assert (tag, key, present) == ("supervisor", f"etcnet/{listener.run}/supervisor/alive", True)
-    msgs, bad = [], []
+    msgs, bad, probe = [], [], None
     while True:
         tag, key, data = _next(q, 60, "the run's messages")
         if tag != "msg":
@@ -275,10 +288,40 @@ def _collect(q, listener, proc):
             bad.append((key, repr(exc)))
             continue
         msgs.append((body, len(data)))
+        if body["type"] == "control" and body["kind"] == "start":
+            probe = _probe(session, listener)
         if body["type"] == "control" and body["kind"] == "stop":
             break
     assert bad == [], bad[:5]
-    return msgs
+    return msgs, probe
+
+
+def _probe(session, listener):
+    """docs/wire.md sections 6 and 7 on agent 1 of the running run: its token among N, its
+    clock, its kept records from seq 0, its newest, and a bad ``from`` (an error, counted)."""
+    run, base = listener.run, f"etcnet/{listener.run}/agent/1"
+    alive = {str(r.ok.key_expr) for r in session.liveliness().get(f"etcnet/{run}/agent/*/alive",
+                                                                   timeout=5.0) if r.ok}
+    assert alive == {f"etcnet/{run}/agent/{i}/alive" for i in range(1, listener.N + 1)}
+
+    def get(selector, parse=True):
+        replies = list(session.get(selector, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE))
+        if not parse:
+            return replies
+        assert all(r.ok is not None for r in replies), selector
+        return [(listener.decode(str(r.ok.key_expr), r.ok.payload.to_bytes()), r.ok.payload.to_bytes())
+                for r in replies]
+
+    (clock, _), = get(f"{base}/clock")
+    assert clock["kind"] == "clock" and abs(clock["data"]["clock"] - time.time()) < 1.0
+    kept = get(f"{base}/latest?from=0")
+    seqs = [m["seq"] for m, _ in kept]
+    assert seqs == list(range(len(seqs))) and len(seqs) >= 1
+    (newest, _), = get(f"{base}/latest")
+    assert newest["seq"] >= seqs[-1]
+    bad = get(f"{base}/latest?from=x", parse=False)
+    assert len(bad) == 1 and bad[0].err is not None
+    return {m["seq"]: data for m, data in kept}
 
 
 def _check_against_summary(msgs, s, N):
