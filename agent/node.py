@@ -21,6 +21,8 @@ from agent.watch import Watch
 from protocol import keys
 from protocol.core import AgentCore
 from protocol.handshake import Handshake, handshake_rounds
+from protocol.bodies import ClockReply, Ready, Summary, Telemetry
+from protocol.fingerprint import fingerprint
 from protocol.messages import Control, Event, Expect, Inbox, Relay, Status, encode
 from protocol.model import Model
 from protocol.scenario import Scenario
@@ -68,7 +70,9 @@ class AgentNode:
         self.id, self.run = opts.agent_id, opts.run
         self.model = Model(scenario)
         self.core = AgentCore(self.model, self.id)
-        self.inbox = Inbox(Expect(self.run, None, self.model.n, self.model.theta_size, self.model.N))
+        self.inbox = Inbox(Expect(self.run, None, self.model.n, self.model.theta_size, self.model.N,
+                                  scenario.run.steps, self._now))
+        self.hash = fingerprint(scenario)
         self.stopping = False
         self.supervisor_lost = False
         self.sent = {"events": 0, "event_bytes": 0, "handshake": 0, "handshake_bytes": 0}
@@ -116,18 +120,22 @@ class AgentNode:
             if self.opts.restore:
                 self._restore()
             else:
-                self._wait_control("handshake")
+                hs = self._wait_control("handshake")
+                if hs.body.hash != self.hash:
+                    # not our run's scenario: say so (the supervisor refuses us by name), go no further
+                    self._status(self._ready())
+                    raise Stopped()
                 self._handshake()
                 self._initial_records()
-                self._status("ready", {"host": socket.gethostname(), "pid": os.getpid()})
+                self._status(self._ready())
                 start = self._wait_control("start")
-                self.t0, self.scale = float(start.data["t0"]), float(start.data["scale"])
+                self.t0, self.scale = start.body.t0, start.body.scale
             self._realtime(self.t0, self.scale)
         except Stopped:
             pass
         if self.ckpt is not None:
             self.ckpt.flush()
-        self._status("summary", self.summary())
+        self._status(self.summary())
         if not self.stopping:
             try:
                 self._wait_control("stop", timeout=self.opts.stop_grace)
@@ -135,11 +143,16 @@ class AgentNode:
                 pass
         return 0
 
+    def _now(self) -> float:
+        return time.time() + self.opts.clock_offset
+
+    def _ready(self) -> Ready:
+        return Ready(socket.gethostname(), os.getpid(), self.hash)
+
     def _on_clock_query(self, query: zenoh.Query) -> None:
-        now = time.time() + self.opts.clock_offset
-        data = {"clock": now, "host": socket.gethostname(), "pid": os.getpid()}
+        reply = ClockReply(self._now(), socket.gethostname(), os.getpid())
         query.reply(keys.agent_key(self.run, self.id, "clock"),
-                    encode(Status(self.run, self.id, "clock", data)))
+                    encode(Status(self.run, self.id, reply)))
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
         self.stopping = True
@@ -237,7 +250,7 @@ class AgentNode:
             if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
                 self._checkpoint(now=False)
             if core.s % every == 0:
-                self._status("telemetry", self._telemetry())
+                self._status(self._telemetry())
         gc.enable()
 
     # ---- crash and rejoin -----------------------------------------------------------
@@ -329,8 +342,8 @@ class AgentNode:
         self.sent["events"] += 1
         self.sent["event_bytes"] += len(payload)
 
-    def _status(self, kind: str, data: dict) -> None:
-        self.pub_status.put(encode(Status(self.run, self.id, kind, data)))
+    def _status(self, body: Ready | Telemetry | Summary) -> None:
+        self.pub_status.put(encode(Status(self.run, self.id, body)))
 
     def _counters(self) -> dict:
         c, clock = self.core.counters, self.clock
@@ -341,21 +354,21 @@ class AgentNode:
                 "queries": self.refetch.queries, "duplicates": self.inbox.duplicates,
                 "supervisor_outages": self.watch.outages, "supervisor_lost": self.supervisor_lost}
 
-    def _telemetry(self) -> dict:
-        return {**self._counters(), "x": self.core.x.tolist(), "e": self.core.error_norm,
-                "threshold": self.core.threshold}
+    def _telemetry(self) -> Telemetry:
+        return Telemetry(**self._counters(), x=self.core.x.tolist(), e=float(self.core.error_norm),
+                         threshold=float(self.core.threshold))
 
-    def summary(self) -> dict:
+    def summary(self) -> Summary:
         """Everything the report needs from this agent, full precision."""
         clock = self.clock
-        return {**self._counters(), "event_steps": list(self.core.counters.event_steps),
-                "x": self.x_log[:self.core.s + 1].ravel().tolist(),
-                "e": self.e_log[:self.core.s + 1].tolist(), "restarts": self.restarts,
-                "checkpoint_s": self.ckpt_s,
-                "sent": dict(self.sent), "max_lag": clock.max_lag if clock else 0.0,
-                "overrun_steps": clock.overrun_steps if clock else [],
-                "pub_wall": self.pub_wall, "recv_wall": self.recv_wall,
-                "scale": clock.scale if clock else None}
+        return Summary(**self._counters(), event_steps=list(self.core.counters.event_steps),
+                       x=self.x_log[:self.core.s + 1].ravel().tolist(),
+                       e=self.e_log[:self.core.s + 1].tolist(), restarts=self.restarts,
+                       checkpoint_s=self.ckpt_s, sent=dict(self.sent),
+                       max_lag=clock.max_lag if clock else 0.0,
+                       overrun_steps=clock.overrun_steps if clock else [],
+                       pub_wall=self.pub_wall, recv_wall=[list(r) for r in self.recv_wall],
+                       scale=clock.scale if clock else None)
 
     def close(self) -> None:
         """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""

@@ -43,3 +43,8 @@ class RejectError(EtcnetError):
         self.reason = reason
         self.detail = detail
         super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+# every reason a RejectError carries, the counter keys of every receiver
+REASONS = ("undecodable", "trailing", "version", "type", "fields", "run", "agent_mismatch",
+           "shape", "non_finite", "seq_old", "query", "kind", "field_type", "range")

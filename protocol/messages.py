@@ -3,8 +3,10 @@
 Grouped by direction:
 
 - agent -> agent: :class:`Event` (a record), :class:`Relay` (handshake round);
-- agent -> supervisor: :class:`Status` (kind ready, telemetry or summary);
-- supervisor -> agents: :class:`Control` (kind handshake, start, stop).
+- agent -> supervisor: :class:`Status` (a body of kind ready, telemetry, summary, clock);
+- supervisor -> agents: :class:`Control` (a body of kind handshake, start, stop).
+
+Bodies are typed and checked field by field in :mod:`protocol.bodies`.
 
 :func:`decode` rejects with a :class:`~protocol.errors.RejectError` whose
 ``reason`` is a short counter key; nothing it rejects reaches the core.
@@ -12,22 +14,22 @@ Grouped by direction:
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, Callable, ClassVar
 
 import msgpack
 import numpy as np
 
+from protocol import fields as fl
+from protocol.bodies import CONTROL_BODIES, STATUS_BODIES, data_of, parse
 from protocol.core import Record
-from protocol.errors import RejectError
+from protocol.errors import REASONS, RejectError
 from protocol.handshake import HandshakeMsg
 
 VERSION = 1
 # a sender keeps this many records for refetch; older gaps can only be superseded
 MAX_GAP = 256
-REASONS = ("undecodable", "trailing", "version", "type", "fields", "run", "agent_mismatch",
-           "shape", "non_finite", "seq_old", "query")
 
 
 @dataclass(frozen=True)
@@ -73,46 +75,66 @@ class Relay:
 
 @dataclass(frozen=True)
 class Status:
-    """Agent -> supervisor: ``kind`` is ready, telemetry, summary or clock; ``data`` by kind."""
+    """Agent -> supervisor: ``body`` is a Ready, Telemetry, Summary or ClockReply."""
 
     TYPE: ClassVar[str] = "status"
     run: str
     agent: int
-    kind: str
-    data: dict = field(default_factory=dict)
+    body: Any
+
+    @property
+    def kind(self) -> str:
+        return self.body.KIND
 
 
 @dataclass(frozen=True)
 class Control:
-    """Supervisor -> agents: ``kind`` is handshake, start or stop; ``data`` by kind."""
+    """Supervisor -> agents: ``body`` is a Handshake, Start or Stop."""
 
     TYPE: ClassVar[str] = "control"
     run: str
-    kind: str
-    data: dict = field(default_factory=dict)
+    body: Any
+
+    @property
+    def kind(self) -> str:
+        return self.body.KIND
 
 
 MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control)}
-STATUS_KINDS = ("ready", "telemetry", "summary", "clock")
-CONTROL_KINDS = ("handshake", "start", "stop")
+# a status or control message is an envelope; its kind says which body the data is
+BODIES = {Status: STATUS_BODIES, Control: CONTROL_BODIES}
+STATUS_KINDS = tuple(STATUS_BODIES)
+CONTROL_KINDS = tuple(CONTROL_BODIES)
+
+
+def _wire_fields(cls: type) -> set[str]:
+    names = {f.name for f in fields(cls)}
+    return names - {"body"} | {"kind", "data"} if cls in BODIES else names
 
 
 def encode(msg: Event | Relay | Status | Control) -> bytes:
-    """The one encoding: a msgpack map with ``v`` and ``type`` first."""
+    """The one encoding: a msgpack map with ``v`` and ``type`` first; bodies as kind and data."""
     body = {"v": VERSION, "type": msg.TYPE}
-    body.update({f.name: getattr(msg, f.name) for f in fields(msg)})
+    for f in fields(msg):
+        if f.name == "body":
+            body.update(kind=msg.body.KIND, data=data_of(msg.body))
+        else:
+            body[f.name] = getattr(msg, f.name)
     return msgpack.packb(body, use_bin_type=True)
 
 
 @dataclass(frozen=True)
 class Expect:
-    """What decode checks beyond the format: the run, the key's agent, the shapes."""
+    """What decode checks beyond the format: the run, the key's agent, the shapes, the
+    run's step count and the receiver's clock (None: not checked)."""
 
     run: str
     key_agent: int | None = None
     n: int | None = None
     theta_size: int | None = None
     N: int | None = None
+    steps: int | None = None
+    now: Callable[[], float] | None = None
 
 
 def decode(payload: bytes, expect: Expect, want: type | None = None) -> Any:
@@ -124,12 +146,18 @@ def decode(payload: bytes, expect: Expect, want: type | None = None) -> Any:
     cls = MESSAGES.get(kind) if isinstance(kind, str) else None
     if cls is None or (want is not None and cls is not want):
         raise RejectError("type", f"found {body.get('type')!r}")
-    names = {f.name for f in fields(cls)}
+    names = _wire_fields(cls)
     if set(body) - {"v", "type"} != names:
-        raise RejectError("fields", f"expected {sorted(names)}, found {sorted(set(body) - {'v', 'type'})}")
+        raise RejectError("fields", f"expected {sorted(names)}, found "
+                          f"{sorted(map(str, set(body) - {'v', 'type'}))[:12]}")
     args = {k: body[k] for k in names}
     if args["run"] != expect.run:
-        raise RejectError("run", f"expected {expect.run!r}, found {args['run']!r}")
+        raise RejectError("run", f"expected {expect.run!r}, found {str(args['run'])[:40]!r}")
+    if cls in BODIES:
+        kinds = BODIES[cls]
+        if not isinstance(args["kind"], str) or args["kind"] not in kinds:
+            raise RejectError("kind", f"{cls.TYPE} kind {str(args['kind'])[:40]!r}")
+        args["body"] = parse(kinds[args.pop("kind")], args.pop("data"), expect)
     msg = cls(**args)
     _check(msg, expect)
     return msg
@@ -147,46 +175,30 @@ def _unpack(payload: bytes) -> dict:
     return body
 
 
-def _int(value: Any, name: str, minimum: int = 0) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise RejectError("fields", f"{name}: expected an integer >= {minimum}, found {value!r}")
-
-
-def _vector(value: Any, name: str, size: int | None) -> None:
-    if not isinstance(value, list) or any(isinstance(v, bool) or not isinstance(v, (int, float))
-                                          for v in value):
-        raise RejectError("fields", f"{name}: expected a list of numbers")
-    if size is not None and len(value) != size:
-        raise RejectError("shape", f"{name}: expected length {size}, found {len(value)}")
-    if not all(math.isfinite(v) for v in value):
-        raise RejectError("non_finite", f"{name} has nan or inf")
+_AGENT = fl.integer(1, lambda ex: ex.N)
+_COUNT = fl.integer()
+_STEP = fl.integer(0, fl.steps)
+_VEC_N = fl.vector(lambda ex: ex.n)
+_VEC_THETA = fl.vector(lambda ex: ex.theta_size)
+_KNOWN = fl.sequence(fl.boolean(), lambda ex: None if ex.N is None else ex.N - 1)
 
 
 def _check(msg: Any, ex: Expect) -> None:
     if isinstance(msg, Control):
-        if msg.kind not in CONTROL_KINDS or not isinstance(msg.data, dict):
-            raise RejectError("fields", f"control kind {msg.kind!r}")
         return
-    _int(msg.agent, "agent", 1)
-    if ex.N is not None and msg.agent > ex.N:
-        raise RejectError("fields", f"agent: expected 1..{ex.N}, found {msg.agent}")
+    _AGENT(msg.agent, ex, "agent")
     if ex.key_agent is not None and msg.agent != ex.key_agent:
         raise RejectError("agent_mismatch", f"key says agent {ex.key_agent}, message {msg.agent}")
-    if isinstance(msg, Status):
-        if msg.kind not in STATUS_KINDS or not isinstance(msg.data, dict):
-            raise RejectError("fields", f"status kind {msg.kind!r}")
-    elif isinstance(msg, Event):
-        _int(msg.seq, "seq")
-        _int(msg.step, "step")
-        _vector(msg.x, "x", ex.n)
-        _vector(msg.theta, "theta", ex.theta_size)
+    if isinstance(msg, Event):
+        _COUNT(msg.seq, ex, "seq")
+        _STEP(msg.step, ex, "step")
+        _VEC_N(msg.x, ex, "x")
+        _VEC_THETA(msg.theta, ex, "theta")
     elif isinstance(msg, Relay):
-        _int(msg.round, "round")
-        _vector(msg.x0, "x0", ex.n)
-        _vector(msg.theta, "theta", ex.theta_size)
-        if not isinstance(msg.known, list) or not all(isinstance(k, bool) for k in msg.known) or (
-                ex.N is not None and len(msg.known) != ex.N - 1):
-            raise RejectError("shape", "known: expected N - 1 booleans")
+        _COUNT(msg.round, ex, "round")
+        _VEC_N(msg.x0, ex, "x0")
+        _VEC_THETA(msg.theta, ex, "theta")
+        _KNOWN(msg.known, ex, "known")
 
 
 class Inbox:
@@ -283,4 +295,4 @@ class Inbox:
 
 
 def _with_key(ex: Expect, key_agent: int | None) -> Expect:
-    return Expect(ex.run, key_agent, ex.n, ex.theta_size, ex.N)
+    return dataclasses.replace(ex, key_agent=key_agent)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import zenoh
 
 from protocol import keys
+from protocol.bodies import ClockReply
 from protocol.messages import Inbox, Status
 
 TRIES = 5
@@ -49,10 +50,9 @@ def measure(session: zenoh.Session, run: str, agent: int, inbox: Inbox,
             if reply.ok is None:
                 continue
             msg = inbox.other(agent, reply.ok.payload.to_bytes(), Status)
-            if msg is None or msg.kind != "clock":
+            if msg is None or not isinstance(msg.body, ClockReply):
                 continue
-            reading = ClockReading(agent, str(msg.data.get("host", "?")),
-                                   float(msg.data["clock"]) - (t1 + t4) / 2, t4 - t1)
+            reading = ClockReading(agent, msg.body.host, msg.body.clock - (t1 + t4) / 2, t4 - t1)
             if best is None or reading.rtt < best.rtt:
                 best = reading
     return best

@@ -11,6 +11,8 @@ import zenoh
 from protocol import keys
 from protocol.model import PREDICTOR_RULES
 from protocol.netconfig import agent_user
+from protocol.bodies import Handshake, Ready, Start, Stop, Summary, Telemetry, data_of
+from protocol.fingerprint import fingerprint
 from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import Scenario
 from supervisor.clocks import measure
@@ -79,7 +81,8 @@ class Supervisor:
         self.view = View(sc.N, sc.run.h, sc.run.T)
         n, N = sc.n, sc.N
         theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
-        self.inbox = Inbox(Expect(self.run, None, n, theta, N))
+        self.inbox = Inbox(Expect(self.run, None, n, theta, N, sc.run.steps, time.time))
+        self.hash = fingerprint(sc)
         self.live = session.liveliness().declare_subscriber(keys.all_agents(self.run, "alive"),
                                                             history=True)
         self.sub_status = session.declare_subscriber(keys.all_agents(self.run, "status"))
@@ -99,12 +102,12 @@ class Supervisor:
             self._launch()
             self._wait(lambda: len(self.p.joined) == self.sc.N, "every agent's liveliness token")
             self.rec.log(f"all {self.sc.N} agents joined; handshake")
-            self._control("handshake")
-            self._wait(lambda: len(self.p.ready) == self.sc.N, "every agent ready")
+            self._control(Handshake(self.hash))
+            self._wait(self._all_ready, "every agent ready")
             self._check_clocks()
             self.p.t0 = time.time() + self.opts.start_lead
             self.rec.log(f"start: t0 = {self.p.t0:.3f}, scale {self.opts.scale:g}")
-            self._control("start", {"t0": self.p.t0, "scale": self.opts.scale})
+            self._control(Start(self.p.t0, self.opts.scale))
             self._monitor()
         except KeyboardInterrupt:
             self.p.interrupted = True
@@ -141,6 +144,14 @@ class Supervisor:
         folder = (self.opts.out / "checkpoints").resolve()
         folder.mkdir(parents=True, exist_ok=True)
         return folder
+
+    def _all_ready(self) -> bool:
+        """Every agent ready; one whose scenario differs from ours is refused by name."""
+        for agent, ready in sorted(self.p.ready.items()):
+            if ready["hash"] != self.hash:
+                raise StartRefused(f"agent {agent} runs another scenario, rule or init: hash "
+                                   f"{ready['hash']} against the supervisor's {self.hash}")
+        return len(self.p.ready) == self.sc.N
 
     def _check_clocks(self) -> None:
         # t0 is a wall-clock instant: an agent whose clock is off runs its boundaries off
@@ -198,7 +209,7 @@ class Supervisor:
 
     def _stop(self) -> None:
         try:
-            self._control("stop")
+            self._control(Stop("end"))
             # agents stopped mid-run still send a summary: give them a moment to arrive
             end = time.monotonic() + self.opts.grace
             while time.monotonic() < end:
@@ -215,8 +226,8 @@ class Supervisor:
             self.rec.log(f"agent {a}: {end_how}", echo=False)
 
     # ---- messages ---------------------------------------------------------------
-    def _control(self, kind: str, data: dict | None = None) -> None:
-        self.pub_control.put(encode(Control(self.run, kind, data or {})))
+    def _control(self, body: Handshake | Start | Stop) -> None:
+        self.pub_control.put(encode(Control(self.run, body)))
 
     def _drain(self) -> None:
         while (sample := self.live.try_recv()) is not None:
@@ -260,16 +271,19 @@ class Supervisor:
         msg = self.inbox.other(parsed[1] if parsed else None, sample.payload.to_bytes(), Status)
         if msg is None:
             return
-        if msg.kind == "ready":
-            self.p.ready[msg.agent] = msg.data
-        elif msg.kind == "telemetry":
-            self.view.update(msg.agent, msg.data)
-            self.rec.jsonl("telemetry.jsonl", {"agent": msg.agent, **msg.data})
+        body, data = msg.body, data_of(msg.body)
+        if isinstance(body, Ready):
+            self.p.ready[msg.agent] = data
+        elif isinstance(body, Telemetry):
+            self.view.update(msg.agent, data)
+            self.rec.jsonl("telemetry.jsonl", {"agent": msg.agent, **data})
+        elif isinstance(body, Summary):
+            self.p.summaries[msg.agent] = data
+            self.rec.jsonl("agent_summaries.jsonl", {"agent": msg.agent, **data})
+            self.rec.log(f"agent {msg.agent}: summary at step {body.step}, {body.events} events",
+                         echo=False)
         else:
-            self.p.summaries[msg.agent] = msg.data
-            self.rec.jsonl("agent_summaries.jsonl", {"agent": msg.agent, **msg.data})
-            self.rec.log(f"agent {msg.agent}: summary at step {msg.data['step']}, "
-                         f"{msg.data['events']} events", echo=False)
+            self.inbox.count("kind")  # a clock reply belongs on the clock queryable only
 
     def _sim_now(self) -> float:
         return self._sim_at(time.time())

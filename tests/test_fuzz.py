@@ -7,30 +7,45 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import time
+
+from protocol.bodies import Handshake, Ready, Start, Stop, Telemetry, STOP_REASONS
 from protocol.errors import RejectError
-from protocol.messages import (CONTROL_KINDS, REASONS, STATUS_KINDS, Control, Event, Expect, Inbox,
-                               Relay, Status, decode, encode)
+from protocol.messages import (CONTROL_KINDS, REASONS, Control, Event, Expect, Inbox, Relay, Status,
+                               decode, encode)
+from tests.wire import COUNTERS, valid_bodies
 
 RUN = "fz"
 N, n = 6, 2
 THETA = (N - 1) * n
-EXPECT = Expect(RUN, None, n, THETA, N)
+S = 2000
+EXPECT = Expect(RUN, None, n, THETA, N, S, time.time)
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 vec = lambda k: st.lists(finite, min_size=k, max_size=k)  # noqa: E731
 agent = st.integers(1, N)
 count = st.integers(0, 2**63 - 1)
-scalar = st.one_of(st.integers(-2**63, 2**63 - 1), finite, st.text(max_size=20), st.booleans(),
-                   st.none())
-data = st.dictionaries(st.text(max_size=10),
-                       st.one_of(scalar, st.lists(scalar, max_size=5)), max_size=6)
+step = st.integers(0, S)
+digest = st.text("0123456789abcdef", min_size=16, max_size=16)
+host = st.text(max_size=255)
+positive = st.floats(min_value=1e-300, allow_nan=False, allow_infinity=False)
+soon = st.floats(-3600.0, 3600.0).map(lambda dt: time.time() + dt)
+counters = st.fixed_dictionaries({k: count for k in COUNTERS if k not in ("step", "rejected",
+                                                                           "supervisor_lost")})
+telemetry = st.builds(lambda c, s, r, lost, x, e, thr: Telemetry(
+    **c, step=s, rejected=r, supervisor_lost=lost, x=x, e=e, threshold=thr),
+    counters, step, st.dictionaries(st.sampled_from(REASONS), count), st.booleans(), vec(n),
+    st.floats(0.0, 1e300), finite)
 
 MESSAGES = st.one_of(
-    st.builds(Event, st.just(RUN), agent, count, count, vec(n), vec(THETA)),
+    st.builds(Event, st.just(RUN), agent, count, step, vec(n), vec(THETA)),
     st.builds(Relay, st.just(RUN), agent, count, vec(n), vec(THETA),
               st.lists(st.booleans(), min_size=N - 1, max_size=N - 1)),
-    st.builds(Status, st.just(RUN), agent, st.sampled_from(STATUS_KINDS), data),
-    st.builds(Control, st.just(RUN), st.sampled_from(CONTROL_KINDS), data),
+    st.builds(Status, st.just(RUN), agent, st.one_of(
+        st.builds(Ready, host, st.integers(1, 2**63 - 1), digest), telemetry)),
+    st.builds(Control, st.just(RUN), st.one_of(
+        st.builds(Handshake, digest), st.builds(Start, soon, positive),
+        st.builds(Stop, st.sampled_from(STOP_REASONS)))),
 )
 
 
@@ -59,7 +74,9 @@ def _mutations(rng: np.random.Generator, good: list[bytes], k: int) -> list[byte
             pos = int(rng.integers(len(base) + 1))
             out.append(bytes(base[:pos]) + rng.bytes(int(rng.integers(1, 9))) + bytes(base[pos:]))
         else:
-            body = msgpack.unpackb(bytes(base))
+            body = outer = msgpack.unpackb(bytes(base))
+            if isinstance(body.get("data"), dict) and body["data"] and rng.integers(2):
+                body = body["data"]  # the same mutations inside a status or control body
             key = list(body)[int(rng.integers(len(body)))]
             value = body[key]
             if isinstance(value, list) and value and rng.integers(2):
@@ -68,7 +85,7 @@ def _mutations(rng: np.random.Generator, good: list[bytes], k: int) -> list[byte
                 body[key] = [None, -1, 2**40, "x", [], {}, 1.5, float("nan"), True][int(rng.integers(9))]
             if how == 5:
                 body[f"extra{int(rng.integers(3))}"] = 0
-            out.append(msgpack.packb(body))
+            out.append(msgpack.packb(outer if body is not outer else body))
     return out
 
 
@@ -76,9 +93,9 @@ def test_fuzzed_payloads_are_only_ever_rejected_by_reason(capsys):
     rng = np.random.default_rng(2026)
     good = [encode(Event(RUN, 4, 3, 17, [0.5, -0.25], [0.1] * THETA)),
             encode(Relay(RUN, 2, 1, [0.5, -0.25], [0.0] * THETA, [True] * (N - 1))),
-            encode(Status(RUN, 3, "telemetry", {"x": [0.1, 0.2], "e": 0.01})),
-            encode(Control(RUN, "start", {"t0": 1.0, "scale": 1.0}))]
-    payloads = _mutations(rng, good, 12000)
+            *(encode(Control(RUN, b) if b.KIND in CONTROL_KINDS else Status(RUN, 3, b))
+              for b in valid_bodies())]
+    payloads = _mutations(rng, good, 14000)
     box, accepted, accepted_events, plain = Inbox(EXPECT), 0, 0, {}
     for payload in payloads:
         # every payload as an event on a key of agent 3, 4 or 5, as a receiver sees it
@@ -92,12 +109,15 @@ def test_fuzzed_payloads_are_only_ever_rejected_by_reason(capsys):
             continue
         accepted += 1
         # whatever got through is a well-formed message of its type
+        assert decode(encode(msg), EXPECT) == msg
         if isinstance(msg, (Event, Relay)):
             vals = msg.x if isinstance(msg, Event) else msg.x0
             assert len(vals) == n and all(math.isfinite(v) for v in vals + msg.theta)
     assert sum(plain.values()) + accepted == len(payloads) >= 10000
     assert sum(box.rejected.values()) + accepted_events == len(payloads)
-    assert set(box.rejected) == set(REASONS) - {"query"}, box.rejected  # every check is reached
+    # every check is reached: on event keys all but the kind of a body (and a refetch query)
+    assert set(box.rejected) == set(REASONS) - {"query", "kind"}, box.rejected
+    assert set(plain) == set(REASONS) - {"query", "seq_old", "agent_mismatch"}, plain
     with capsys.disabled():
         print(f"\nfuzz: {len(payloads)} payloads; decode accepted {accepted} (mutations that left "
               f"a valid message), rejected {dict(sorted(plain.items()))}; as events on agent keys "

@@ -5,6 +5,7 @@ import pytest
 
 from protocol import keys
 from protocol.errors import RejectError
+from protocol.bodies import Ready, Start, Stop
 from protocol.messages import Control, Event, Expect, Inbox, Relay, Status, decode, encode
 
 EX = Expect("r1", None, 2, 10, 6)
@@ -14,8 +15,9 @@ GOOD = Event("r1", 4, 3, 17, [0.5, -0.25], [0.125] * 10)
 @pytest.mark.parametrize("msg", [
     GOOD,
     Relay("r1", 2, 1, [0.1, 0.2], [0.0] * 10, [True, False, False, True, False]),
-    Status("r1", 3, "telemetry", {"step": 5, "x": [1.0, 2.0]}),
-    Control("r1", "start", {"t0": 1.5, "scale": 4.0}),
+    Status("r1", 3, Ready("vm", 42, "0123456789abcdef")),
+    Control("r1", Start(1.5, 4.0)),
+    Control("r1", Stop("end")),
 ])
 def test_round_trip(msg):
     assert decode(encode(msg), EX, type(msg)) == msg
@@ -31,8 +33,9 @@ def test_round_trip(msg):
     (encode(Event("r2", 4, 3, 17, [0.5, -0.25], [0.0] * 10)), "run"),
     (encode(Event("r1", 4, 3, 17, [0.5], [0.0] * 10)), "shape"),
     (encode(Event("r1", 4, 3, 17, [0.5, float("inf")], [0.0] * 10)), "non_finite"),
-    (encode(Event("r1", 4, -1, 17, [0.5, 0.1], [0.0] * 10)), "fields"),
-    (encode(Event("r1", 9, 3, 17, [0.5, 0.1], [0.0] * 10)), "fields"),
+    (encode(Event("r1", 4, -1, 17, [0.5, 0.1], [0.0] * 10)), "range"),
+    (encode(Event("r1", 9, 3, 17, [0.5, 0.1], [0.0] * 10)), "range"),
+    (encode(Event("r1", 4, 3, 17, [0.5, "x"], [0.0] * 10)), "field_type"),
 ])
 def test_each_rejection_names_its_reason(payload, reason):
     with pytest.raises(RejectError) as err:
