@@ -9,6 +9,7 @@ import numpy as np
 from protocol.reference import SETTLE_LEVEL, consensus_error, settle_time, simulate, summarize
 from protocol.scenario import Scenario
 from supervisor import figures
+from supervisor.endings import exit_code, sentence
 from supervisor.outputs import write_json
 from supervisor.recorder import Recorder
 
@@ -55,12 +56,24 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
         "agents_lost": sorted(p.lost), "steps_done": per("step"),
         "interrupted": p.interrupted, "final_step": int(x.shape[0] - 1) if x is not None else None,
         "restarts": _restarts(p),
-        "refused": p.refused, "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
+        "refused": p.refused, "ending": p.ending, "signal": p.signal,
+        "ending_detail": p.ending_detail, "exit_code": exit_code(p.ending, p.signal),
+        "agent_status": [_status(sc, p, i) for i in ids], "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
                                                  for a, b in p.outages], "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
         "gaps": per("gaps", 0), "refetched": per("refetched", 0),
         "unrecovered": per("unrecovered", 0), "refetch_queries": per("queries", 0),
     })
     return out, x, e, steps
+
+
+def _status(sc: Scenario, p: "Progress", agent: int) -> str:
+    """lost (liveliness gone without a summary), complete (summary at T), stopped (a summary
+    before T: stopped on purpose), missing (no summary, never seen to leave)."""
+    if agent in p.lost:
+        return "lost"
+    if agent not in p.summaries:
+        return "missing"
+    return "complete" if p.summaries[agent]["step"] == sc.run.steps else "stopped"
 
 
 def _restarts(p: "Progress") -> list[dict]:
@@ -136,11 +149,7 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
     lines = [f"# etcnet run {net['run_id']}: {sc.name}, rule {sc.trigger.rule}", "",
              f"N = {sc.N} agent processes over Zenoh, h = {sc.run.h} s, T = {sc.run.T} s, "
              f"delay = {sc.run.delay}, scale {net['scale']:g}, init {sc.init}."]
-    if net["interrupted"]:
-        lines += ["", "**Interrupted (SIGINT)**: partial run, up to step "
-                  f"{_fmt(net['final_step'])} of {sc.run.steps}."]
-    if net["refused"]:
-        lines += ["", f"**Start refused**: {net['refused']}."]
+    lines += ["", sentence(net, sc.run.steps)]
     for o in net["router_outages"]:
         lines += ["", f"**Router outage**: {_fmt(o['seconds'], '.2f')} s without a router; records "
                   "published meanwhile were lost and refetched (see gaps and refetched below)."]
@@ -158,7 +167,7 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
               "refetched | overruns | rejected | clock offset (ms) | status |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for i in range(sc.N):
-        status = "lost" if (i + 1) in net["agents_lost"] else "ok"
+        status = net["agent_status"][i]
         clock = net["clocks"].get(str(i + 1))
         offset = f"{clock['offset'] * 1e3:+.3f} +- {clock['rtt'] * 5e2:.3f}" if clock else "n/a"
         lines.append(f"| {i + 1} | {net['events'][i]} | {ref['events'][i]} | "

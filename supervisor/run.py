@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import Scenario
 from supervisor.clocks import measure
 from supervisor.dashboard import Dashboard, View
+from supervisor.endings import Interrupted, NotStarted, Signals, StartRefused, guarded
 from supervisor.faults import Restarter, RouterWatch
 from supervisor.launcher import Launcher
 from supervisor.recorder import Recorder
@@ -57,16 +59,17 @@ class Progress:
     lost: dict[int, float] = field(default_factory=dict)
     events_seen: dict[int, list[int]] = field(default_factory=dict)
     interrupted: bool = False
+    ending: str = "complete"
+    signal: str | None = None
+    ending_detail: str | None = None
+    stopping: bool = False
+    left: set[int] = field(default_factory=set)
     t0: float | None = None
     clocks: dict[int, dict] = field(default_factory=dict)
     refused: str | None = None
     outages: list[list[float | None]] = field(default_factory=list)
     restarts: list[dict] = field(default_factory=list)
     away: set[int] = field(default_factory=set)
-
-
-class StartRefused(Exception):
-    """A check before the start failed; the message says which agent and why."""
 
 
 class Supervisor:
@@ -78,6 +81,7 @@ class Supervisor:
         self.rec = Recorder(opts.out)
         self.launcher = Launcher(opts.out / "agents")
         self.p = Progress()
+        self.trace: str | None = None  # the traceback of an unexpected error, if one ended the run
         self.view = View(sc.N, sc.run.h, sc.run.T)
         n, N = sc.n, sc.N
         theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
@@ -96,30 +100,59 @@ class Supervisor:
                                    self._agent_argv, self._sim_at) if opts.restart else None
 
     # ---- phases -----------------------------------------------------------------
-    def execute(self) -> dict:
-        """Run every phase; whatever happens, stop everyone and write the report."""
-        try:
-            self._launch()
-            self._wait(lambda: len(self.p.joined) == self.sc.N, "every agent's liveliness token")
-            self.rec.log(f"all {self.sc.N} agents joined; handshake")
-            self._control(Handshake(self.hash))
-            self._wait(self._all_ready, "every agent ready")
-            self._check_clocks()
-            self.p.t0 = time.time() + self.opts.start_lead
-            self.rec.log(f"start: t0 = {self.p.t0:.3f}, scale {self.opts.scale:g}")
-            self._control(Start(self.p.t0, self.opts.scale))
-            self._monitor()
-        except KeyboardInterrupt:
-            self.p.interrupted = True
-            self.rec.log("interrupted (SIGINT): stopping every agent")
-        except StartRefused as exc:
-            self.p.refused = str(exc)
-            self.rec.log(f"START REFUSED: {exc}")
-        finally:
-            self._stop()
+    def execute(self, signals: Signals | None = None) -> dict:
+        """Run every phase; however it ends, stop everyone and write the run folder.
+
+        ``signals`` (armed by the caller) turns SIGINT and SIGTERM into :class:`Interrupted`;
+        it is disarmed before the stop, so a second signal cannot cut the report short.
+        """
+        guarded(self._phases, self._ended)
+        if signals is not None:
+            signals.disarm()
+        guarded(self._stop, self._ended)
+        self._judge()
         from supervisor.netreport import write_outputs
 
         return write_outputs(self.sc, self.opts, self.p, self.inbox.rejected, self.rec)
+
+    def _phases(self) -> None:
+        self._launch()
+        self._wait(lambda: len(self.p.joined) == self.sc.N, "every agent's liveliness token")
+        self.rec.log(f"all {self.sc.N} agents joined; handshake")
+        self._control(Handshake(self.hash))
+        self._wait(self._all_ready, "every agent ready")
+        self._check_clocks()
+        self.p.t0 = time.time() + self.opts.start_lead
+        self.rec.log(f"start: t0 = {self.p.t0:.3f}, scale {self.opts.scale:g}")
+        self._control(Start(self.p.t0, self.opts.scale))
+        self._monitor()
+
+    def _ended(self, ending: str, detail: str, exc: BaseException) -> None:
+        """Record the first way the run ended (a later error while stopping is only logged)."""
+        if self.p.ending != "complete":
+            self.rec.log(f"also while stopping: {ending} {detail}", echo=False)
+            return
+        self.p.ending, self.p.ending_detail = ending, detail or None
+        if isinstance(exc, Interrupted):
+            self.p.interrupted, self.p.signal = True, exc.name
+            self.rec.log(f"interrupted ({exc.name}): stopping every agent")
+        elif ending == "refused":
+            self.p.refused = detail
+            self.rec.log(f"START REFUSED: {detail}")
+        else:
+            self.rec.log(f"RUN ENDED ({ending}): {detail}")
+            if ending == "error":
+                self.trace = "".join(traceback.format_exception(exc))
+                self.rec.log(self.trace, echo=False)
+
+    def _judge(self) -> None:
+        """A run that reached its end without every agent's full summary lost agents."""
+        S = self.sc.run.steps
+        full = {a for a, s in self.p.summaries.items() if s["step"] == S}
+        if self.p.ending == "complete" and (self.p.lost or len(full) < self.sc.N):
+            self.p.ending = "lost"
+            missing = sorted(set(range(1, self.sc.N + 1)) - full)
+            self.p.ending_detail = f"agents without a summary at step {S}: {missing}"
 
     def _launch(self) -> None:
         if self.opts.external:
@@ -176,10 +209,11 @@ class Supervisor:
             self._drain()
             dead = self.launcher.dead()
             if dead:
-                raise RuntimeError(f"agent process exited before the start: {dead} "
-                                   f"(see {self.opts.out / 'agents'})")
+                raise NotStarted("agent_died", f"agent process exited before the start: {dead} "
+                                 f"(exit codes; see {self.opts.out / 'agents'})")
             if time.monotonic() > deadline:
-                raise RuntimeError(f"timed out after {self.opts.join_timeout:g} s waiting for {what}")
+                raise NotStarted("join_timeout", f"timed out after {self.opts.join_timeout:g} s "
+                                 f"waiting for {what}")
             time.sleep(POLL_S)
 
     def _monitor(self) -> None:
@@ -208,28 +242,36 @@ class Supervisor:
             self.rec.dashboard(dash.refresh())
 
     def _stop(self) -> None:
+        self.p.stopping = True
         try:
-            self._control(Stop("end"))
+            reasons = {"complete": "end", "interrupted": "interrupted", "refused": "refused"}
+            self._control(Stop(reasons.get(self.p.ending, "error")))
             # agents stopped mid-run still send a summary: give them a moment to arrive
             end = time.monotonic() + self.opts.grace
             while time.monotonic() < end:
                 self._drain()
-                alive = set(range(1, self.sc.N + 1)) - set(self.p.lost)
+                alive = set(self.p.joined) - set(self.p.lost)
                 if alive <= set(self.p.summaries) and not any(
                         p.alive() for p in self.launcher.procs.values()):
                     break
                 time.sleep(POLL_S)
-        except KeyboardInterrupt:
-            self.p.interrupted = True
-        how = self.launcher.shutdown(self.opts.grace)
-        for a, end_how in sorted(how.items()):
-            self.rec.log(f"agent {a}: {end_how}", echo=False)
+        finally:
+            how = self.launcher.shutdown(self.opts.grace)
+            for a, end_how in sorted(how.items()):
+                self.rec.log(f"agent {a}: {end_how}", echo=False)
+            for agent in sorted(self.p.left - set(self.p.summaries)):
+                # gone after the stop without a summary: that is a loss, not a stop
+                self.p.lost[agent] = time.time()
+                self.rec.log(f"AGENT LOST: agent {agent} left after the stop without a summary")
 
     # ---- messages ---------------------------------------------------------------
     def _control(self, body: Handshake | Start | Stop) -> None:
         self.pub_control.put(encode(Control(self.run, body)))
 
     def _drain(self) -> None:
+        # statuses first: a summary sent just before a token went is seen before its DELETE
+        while (sample := self.sub_status.try_recv()) is not None:
+            self._on_status(sample)
         while (sample := self.live.try_recv()) is not None:
             parsed = keys.parse_agent_key(str(sample.key_expr))
             if parsed is None:
@@ -246,14 +288,15 @@ class Supervisor:
                 self.view.alive.discard(agent)
                 if agent in self.p.summaries:
                     continue
+                if self.p.stopping:
+                    self.p.left.add(agent)  # judged once the stop is over: summary or lost
+                    continue
                 if self.router.down():
                     self.p.away.add(agent)  # not lost: cut off with us, expected back
                     continue
                 self.p.lost[agent] = time.time()
                 self.rec.log(f"AGENT LOST: agent {agent} liveliness gone at sim t = "
                              f"{self._sim_now():.2f} s")
-        while (sample := self.sub_status.try_recv()) is not None:
-            self._on_status(sample)
         while (sample := self.sub_event.try_recv()) is not None:
             parsed = keys.parse_agent_key(str(sample.key_expr))
             ev = self.inbox.event(parsed[1], sample.payload.to_bytes()) if parsed else None

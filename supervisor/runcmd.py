@@ -13,6 +13,7 @@ import zenoh
 from protocol.errors import ScenarioError
 from protocol.netconfig import SUPERVISOR_USER, tls
 from protocol.scenario import INITS, RULES
+from supervisor.endings import ENDINGS, Signals
 from supervisor.run import RunOptions, Supervisor
 from supervisor.scenarios import scenario_from_args
 from supervisor.secrets import Secrets, load_secrets, make_secrets
@@ -37,6 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--secure", nargs="?", const="", metavar="DIR",
                    help="user/password on every session and the router's access control; "
                         "credentials in DIR (default: the run folder's secrets/)")
+    p.add_argument("--debug", action="store_true",
+                   help="print the traceback of an unexpected error (always in log.txt)")
     p.add_argument("--clock-tolerance", type=float, metavar="SECONDS",
                    help="largest agent clock offset accepted at start (default: a tenth of a "
                         "step in wall time, h / (10 scale))")
@@ -89,11 +92,23 @@ def main(args: argparse.Namespace) -> int:
         sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale {scale:g}, "
                     f"{mode} session on {endpoint}; folder {out}")
         try:
-            summary = sup.execute()
+            with Signals() as signals:
+                summary = sup.execute(signals)
         finally:
             sup.close()
     print(f"wrote {out / 'report.md'}")
-    if summary.get("refused"):
-        print(f"etcnet: start refused: {summary['refused']}", file=sys.stderr)
-        return 3
-    return 130 if summary.get("interrupted") else 0
+    return _say_ending(summary, sup.trace if args.debug else None)
+
+
+def _say_ending(summary: dict, trace: str | None) -> int:
+    """One line on stderr for every ending but a complete run (the traceback with --debug)."""
+    ending = summary["ending"]
+    if ending != "complete":
+        what = ENDINGS[ending].text
+        if summary.get("signal"):
+            what += f" ({summary['signal']})"
+        detail = f": {summary['ending_detail']}" if summary.get("ending_detail") else ""
+        print(f"etcnet: {what}{detail}", file=sys.stderr)
+        if trace:
+            print(trace, file=sys.stderr, end="")
+    return summary["exit_code"]

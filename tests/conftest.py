@@ -1,5 +1,6 @@
 import os
 import subprocess
+from dataclasses import dataclass
 import sys
 from pathlib import Path
 
@@ -7,6 +8,20 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Every time limit of the tests, in one place and generous (2 shared cores): a test waits
+    on a structured event (a JSON line, a token, a reply, an exit) and fails only past these."""
+
+    start: float = 90.0    # from launch to the first telemetry sample of a run
+    run: float = 180.0     # a whole run of the paper's example at scale 4, report included
+    event: float = 30.0    # one awaited event (a line in a file, a token, a process gone)
+    command: float = 60.0  # a CLI command that must fail fast (bad input)
+
+
+LIMITS = Limits()
 SCENARIOS = REPO / "scenarios"
 
 

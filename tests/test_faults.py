@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.conftest import REPO, SCENARIOS, agent_pids, assert_gone, lines, wait_for
+from tests.conftest import LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, lines, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -34,7 +34,7 @@ def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path, 
                             "--scale", "1", "--out", str(out), "--supervisor-grace", str(grace)],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        wait_for(_telemetry_past(out, 100), 60, "telemetry past step 100")
+        wait_for(_telemetry_past(out, 100), LIMITS.start, "telemetry past step 100")
         pids = list(agent_pids(out).values())
         assert len(pids) == 6
         sup.send_signal(signal.SIGKILL)
@@ -76,10 +76,10 @@ def test_router_killed_and_restarted_every_gap_refetched(tmp_path, capsys):
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
         # the paper's example fires most of its events between t = 12 s and t = 19 s
-        wait_for(_telemetry_past(out, 1250), 60, "telemetry past step 1250")
+        wait_for(_telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         routers[0].send_signal(signal.SIGKILL)
         routers[0].wait(timeout=10)
-        wait_for(lambda: "ROUTER LOST" in (out / "log.txt").read_text(), 5, "the outage in the log")
+        wait_for(lambda: "ROUTER LOST" in (out / "log.txt").read_text(), LIMITS.event, "the outage in the log")
         time.sleep(0.5)  # the outage itself: records published now are lost
         routers.append(_router(port))
         assert sup.wait(timeout=90) == 0
@@ -106,7 +106,7 @@ def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path, capsy
                             "--scale", "1", "--out", str(out), "--restart"],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        wait_for(_telemetry_past(out, 1250), 60, "telemetry past step 1250")
+        wait_for(_telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         victim = agent_pids(out)[5]
         os.kill(victim, signal.SIGKILL)
         wait_for(lambda: "agent 5 back" in (out / "log.txt").read_text(), 2.0,

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from tests.conftest import (REPO, SCENARIOS, agent_pids, assert_equal_to_reference, assert_gone,
+from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_equal_to_reference, assert_gone,
                             etcnet, lines, wait_for)
 
 pytestmark = pytest.mark.slow
@@ -48,7 +48,7 @@ def _start(tmp_path, *extra):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
                              "--scale", "4", "--out", str(out), *extra], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     return out, proc
 
 
@@ -61,19 +61,27 @@ def _telemetry_past(out, step):
     return check
 
 
-def test_sigint_stops_everyone_and_keeps_a_partial_report(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_mid_run_stops_everyone_and_writes_the_run_folder(tmp_path, sig):
     out, proc = _start(tmp_path)
     try:
-        wait_for(_telemetry_past(out, 400), 60, "telemetry past step 400")
+        wait_for(_telemetry_past(out, 400), LIMITS.start, "telemetry past step 400")
         pids = agent_pids(out)
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=60)
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=LIMITS.event)
+        took = time.monotonic() - sent
     finally:
         proc.kill()
+    print(f"\n{sig.name}: supervisor exited {took:.2f} s after the signal, code {proc.returncode}")
+    assert took < 10.0 and proc.returncode == 128 + sig
     s = json.loads((out / "summary.json").read_text())
-    assert s["interrupted"] is True
-    assert 400 <= s["final_step"] < 2000
-    assert "Interrupted" in (out / "report.md").read_text()
+    assert (s["ending"], s["signal"], s["interrupted"]) == ("interrupted", sig.name, True)
+    assert 390 <= s["final_step"] < 2000  # one agent past 400, the others within a step or two
+    assert s["agents_lost"] == [] and s["agent_status"] == ["stopped"] * 6, s["agent_status"]
+    report = (out / "report.md").read_text()
+    assert f"Interrupted** ({sig.name})" in report and "| lost |" not in report
+    assert err.strip().count("\n") == 0 and "Traceback" not in err and sig.name in err, err
     recorded = [json.loads(x) for x in lines(out / "events.jsonl")]
     assert len(recorded) >= 6  # at least every t = 0 record
     assert sum(1 for r in recorded if r["step"] > 0) == s["events_total"]
@@ -83,21 +91,21 @@ def test_sigint_stops_everyone_and_keeps_a_partial_report(tmp_path):
 def test_kill_9_of_one_agent_is_logged_within_a_second(tmp_path):
     out, proc = _start(tmp_path)
     try:
-        wait_for(_telemetry_past(out, 200), 60, "telemetry past step 200")
+        wait_for(_telemetry_past(out, 200), LIMITS.start, "telemetry past step 200")
         pids = agent_pids(out)
         killed = time.monotonic()
         import os
         os.kill(pids[6], signal.SIGKILL)
-        wait_for(lambda: any("AGENT LOST: agent 6" in x for x in lines(out / "log.txt")), 5,
+        wait_for(lambda: any("AGENT LOST: agent 6" in x for x in lines(out / "log.txt")), LIMITS.event,
                  "the supervisor's lost-agent line", poll=0.005)
         noticed = time.monotonic() - killed
         assert noticed < 1.0, noticed
-        proc.wait(timeout=90)
-        assert proc.returncode == 0
+        proc.wait(timeout=LIMITS.run)
+        assert proc.returncode == 4  # reached T with an agent lost
     finally:
         proc.kill()
     s = json.loads((out / "summary.json").read_text())
-    assert s["agents_lost"] == [6]
+    assert s["agents_lost"] == [6] and s["ending"] == "lost"
     assert "lost" in (out / "report.md").read_text()
     assert s["steps_done"][:5] == [2000] * 5
     assert_gone(pids.values())
