@@ -31,11 +31,19 @@ class RealTimeClock:
     def deadline(self, step: int) -> float:
         return self.t0 + step * self.step_wall
 
+    def ahead(self, step: int) -> float:
+        """Wall seconds until the deadline of ``step`` (negative once it has passed)."""
+        return self.deadline(step) - self.now()
+
     def wait(self, step: int) -> float:
         """Sleep until the deadline of ``step``; return how late we woke (seconds)."""
-        ahead = self.deadline(step) - self.now()
+        ahead = self.ahead(step)
         if ahead > 0:
             time.sleep(ahead)
+        return self.mark(step)
+
+    def mark(self, step: int) -> float:
+        """The boundary of ``step`` is handled now: count an overrun; return the lag (s)."""
         lag = self.now() - self.deadline(step)
         if lag > self.step_wall:
             self.overruns += 1

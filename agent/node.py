@@ -9,13 +9,14 @@ import socket
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import zenoh
 
 from agent import checkpoint
 from agent.clock import RealTimeClock
+from agent.inbound import Inbound, Item, payload
 from agent.refetch import Refetcher, SentLog, parse_from
 from agent.watch import Watch
 from protocol import keys
@@ -27,8 +28,6 @@ from protocol.messages import Control, Event, Expect, Inbox, Relay, Status, enco
 from protocol.model import Model
 from protocol.scenario import Scenario
 
-# waiting phases poll; many agents polling fast starve each other on two cores
-POLL_S = 0.005
 # steps between checkpoints (one is also written at every own event, before it is sent)
 CHECKPOINT_EVERY = 20
 MATCH_TIMEOUT_S = 5.0
@@ -46,6 +45,7 @@ class AgentOptions:
     supervisor_grace: float = 5.0
     checkpoint_dir: str | None = None
     restore: bool = False
+    connect: tuple[str, ...] = ()
 
 
 class Stopped(Exception):
@@ -89,24 +89,35 @@ class AgentNode:
         self.ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
             checkpoint.path_for(Path(opts.checkpoint_dir), self.id))
         self.t0 = self.scale = 0.0
+        self.inbound = Inbound()
+        self.controls: list[Control] = []
+        self.relays: list = []
+        self.matched = False
+        self.missing_initial = {j + 1 for j in self.core.in_nb}
         self.pub_wall: list[float] = []
         self.recv_wall: list[tuple[int, int, float]] = []
         self._declare()
 
     def _declare(self) -> None:
-        s, run = self.s, self.run
+        s, run, q = self.s, self.run, self.inbound
         block = dict(congestion_control=zenoh.CongestionControl.BLOCK,
                      reliability=zenoh.Reliability.RELIABLE)
         self.pub_event = s.declare_publisher(keys.agent_key(run, self.id, "event"), **block)
         self.pub_relay = s.declare_publisher(keys.agent_key(run, self.id, "handshake"), **block)
         self.pub_status = s.declare_publisher(keys.agent_key(run, self.id, "status"), **block)
         nbrs = [j + 1 for j in self.core.in_nb]
-        self.sub_event = {j: s.declare_subscriber(keys.agent_key(run, j, "event")) for j in nbrs}
-        self.sub_relay = {j: s.declare_subscriber(keys.agent_key(run, j, "handshake")) for j in nbrs}
-        self.sub_control = s.declare_subscriber(keys.control_key(run))
-        self.queryable = s.declare_queryable(keys.agent_key(run, self.id, "latest"))
-        self.watch = Watch(s, run, nbrs)
-        # the one callback: a clock reading is only worth something if taken on arrival
+        # every callback only queues (see agent/inbound.py); the main thread does the work
+        self.sub_event = {j: s.declare_subscriber(keys.agent_key(run, j, "event"),
+                                                  q.handler("event", j, payload)) for j in nbrs}
+        self.sub_relay = {j: s.declare_subscriber(keys.agent_key(run, j, "handshake"),
+                                                  q.handler("relay", j, payload)) for j in nbrs}
+        self.sub_control = s.declare_subscriber(keys.control_key(run), q.handler("control", None, payload))
+        self.queryable = s.declare_queryable(keys.agent_key(run, self.id, "latest"), q.handler("query"))
+        self.matching = self.pub_event.declare_matching_listener(
+            q.handler("matching", None, lambda status: status.matching))
+        self.watch = Watch(s, run, nbrs, q)
+        # the one callback that answers itself: a clock reading is only worth something if
+        # taken on arrival
         self.clock_q = s.declare_queryable(keys.agent_key(run, self.id, "clock"), self._on_clock_query)
         # the token comes last: when the supervisor sees it, every subscriber above exists
         self.token = s.liveliness().declare_token(keys.agent_key(run, self.id, "alive"))
@@ -156,37 +167,67 @@ class AgentNode:
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
         self.stopping = True
+        self.inbound.put("signal")  # wakes the blocking wait at once
 
     def _wait_control(self, kind: str, timeout: float | None = None) -> Control:
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while True:
-            msg = self._poll_control()
-            if msg is not None and msg.kind == kind:
-                return msg
-            self._answer_queries()
-            if deadline is not None and time.monotonic() > deadline:
-                raise Stopped()
-            time.sleep(POLL_S)
+        """Block until a control message of ``kind``; Stopped after ``timeout`` s."""
+        until = None if timeout is None else time.monotonic() + timeout
+        self._until(lambda: any(c.kind == kind for c in self.controls), until)
+        if not any(c.kind == kind for c in self.controls):
+            raise Stopped()
+        msg = next(c for c in self.controls if c.kind == kind)
+        self.controls.remove(msg)
+        return msg
 
-    def _poll_control(self) -> Control | None:
-        if self.stopping:
-            raise Stopped()
-        for j in self.watch.poll():
-            # back after an outage (router restart, agent restart): anything newer was lost
-            self.refetch.ask(j, self.inbox.last_seq.get(j, -1) + 1)
-        if self.watch.supervisor_gone_for() > self.opts.supervisor_grace:
-            self.supervisor_lost = True
-            self.stopping = True
-            raise Stopped()
-        while (sample := self.sub_control.try_recv()) is not None:
-            msg = self.inbox.other(None, sample.payload.to_bytes(), Control)
-            if msg is None:
+    def _until(self, done: Callable[[], bool], until: float | None) -> None:
+        """Take what arrives until ``done()`` or monotonic time ``until``; blocks in between.
+
+        Raises Stopped on a stop (message or signal) or when the supervisor has been gone
+        for the grace.
+        """
+        while not done():
+            gone = self.watch.supervisor_deadline(self.opts.supervisor_grace)
+            limit = until if gone is None else gone if until is None else min(until, gone)
+            item = self.inbound.get(limit)
+            if item is not None:
+                self._take(item)
                 continue
-            if msg.kind == "stop":
+            now = time.monotonic()
+            if gone is not None and now >= gone:
+                self.supervisor_lost = self.stopping = True
+                raise Stopped()
+            if until is not None and now >= until:
+                return
+
+    def _take(self, item: Item) -> None:
+        """Act on one item the moment it arrives."""
+        tag, j, data = item
+        if tag == "signal":
+            raise Stopped()
+        if tag == "event":
+            self._take_event(j, data)
+        elif tag == "relay":
+            msg = self.inbox.other(j, data, Relay)
+            if msg is not None:
+                self.relays.append(msg.message())
+        elif tag == "control":
+            msg = self.inbox.other(None, data, Control)
+            if msg is not None and msg.kind == "stop":
                 self.stopping = True
                 raise Stopped()
-            return msg
-        return None
+            if msg is not None:
+                self.controls.append(msg)
+        elif tag == "query":
+            self._answer(data)
+        elif tag == "alive":
+            back = self.watch.on_agent(*data)
+            if back is not None:
+                # back after an outage (router restart, agent restart): anything newer was lost
+                self.refetch.ask(back, self.inbox.last_seq.get(back, -1) + 1)
+        elif tag == "supervisor":
+            self.watch.on_supervisor(data[1])
+        elif tag == "matching":
+            self.matched = data
 
     def _handshake(self) -> None:
         rounds = handshake_rounds(self.model.adj, self.sc.init, self.model.has_theta)
@@ -194,18 +235,14 @@ class AgentNode:
         if not self.hs.done:
             self._publish_relay()
         while not self.hs.done:
-            for j, sub in self.sub_relay.items():
-                while (sample := sub.try_recv()) is not None:
-                    msg = self.inbox.other(j, sample.payload.to_bytes(), Relay)
-                    if msg is not None:
-                        self.hs.receive(msg.message())
+            while self.relays:
+                self.hs.receive(self.relays.pop(0))
             if self.hs.ready():
                 self.hs.advance()
                 if not self.hs.done:
                     self._publish_relay()
                 continue
-            self._poll_control()
-            time.sleep(POLL_S)
+            self._until(lambda: bool(self.relays), None)
 
     def _publish_relay(self) -> None:
         payload = encode(Relay.of(self.run, self.hs.message()))
@@ -216,17 +253,7 @@ class AgentNode:
     def _initial_records(self) -> None:
         theta0 = self.hs.theta if self.model.has_theta else None
         self._publish(self.core.initial_record(theta0))
-        missing = set(self.sub_event)
-        while missing:
-            for j in list(missing):
-                while (sample := self.sub_event[j].try_recv()) is not None:
-                    ev = self.inbox.event(j, sample.payload.to_bytes())
-                    if ev is not None and ev.step == 0:
-                        self.core.receive_initial(ev.record())
-                        missing.discard(j)
-            self._poll_control()
-            self._answer_queries()
-            time.sleep(POLL_S)
+        self._until(lambda: not self.missing_initial, None)
         self.core.begin()
 
     def _realtime(self, t0: float, scale: float) -> None:
@@ -238,10 +265,10 @@ class AgentNode:
         gc.collect()
         gc.disable()
         while core.s < S:
-            clock.wait(core.s + 1)
-            self._poll_control()
-            self._drain_events()
-            self._answer_queries()
+            # records are taken as they arrive; the core queues them for their due boundary
+            self._until(lambda: False, time.monotonic() + clock.ahead(core.s + 1))
+            clock.mark(core.s + 1)
+            self._refetch()
             rec = core.advance()
             if rec is not None:
                 self._publish(rec)
@@ -272,6 +299,7 @@ class AgentNode:
         in-neighbour for what it sent meanwhile, announce ourselves with a fresh record."""
         d = checkpoint.load(self.ckpt.path, self.id, self.run)
         self.core = core = AgentCore.restore(self.model, self.id, d["core"])
+        self.missing_initial = set()
         self.inbox.restore(d["inbox"])
         self.sent_log.records.extend(d["sent_log"])
         self.sent, self.x_log, self.e_log = d["sent"], d["x_log"], d["e_log"]
@@ -294,42 +322,42 @@ class AgentNode:
 
     def _wait_matching(self) -> None:
         # a fresh session: publish only once the router has told it who subscribes
-        deadline = time.monotonic() + MATCH_TIMEOUT_S
-        while not self.pub_event.matching_status.matching and time.monotonic() < deadline:
-            time.sleep(POLL_S)
+        self.matched = self.pub_event.matching_status.matching
+        self._until(lambda: self.matched, time.monotonic() + MATCH_TIMEOUT_S)
 
     def _log_step(self) -> None:
         self.x_log[self.core.s] = self.core.x
         self.e_log[self.core.s] = self.core.error_norm
 
     # ---- helpers ---------------------------------------------------------------------
-    def _drain_events(self) -> None:
-        for j, sub in self.sub_event.items():
-            while (sample := sub.try_recv()) is not None:
-                self._take(j, sample.payload.to_bytes())
-        for j, payload in self.refetch.poll():
-            self._take(j, payload, fetched=True)
+    def _refetch(self) -> None:
+        for j, data in self.refetch.poll():
+            self._take_event(j, data, fetched=True)
         for j in self.sub_event:
             first = self.inbox.first_missing(j)
             if first is not None:
                 self.refetch.ask(j, first)
 
-    def _take(self, j: int, payload: bytes, fetched: bool = False) -> None:
-        ev = self.inbox.event(j, payload, fetched)
-        if ev is not None:
-            self.core.receive(ev.record())
-            self.recv_wall.append((ev.agent, ev.seq, time.time()))
+    def _take_event(self, j: int, data: bytes, fetched: bool = False) -> None:
+        ev = self.inbox.event(j, data, fetched)
+        if ev is None:
+            return
+        if self.missing_initial and ev.step == 0:
+            self.core.receive_initial(ev.record())
+            self.missing_initial.discard(j)
+            return
+        self.core.receive(ev.record())
+        self.recv_wall.append((ev.agent, ev.seq, time.time()))
 
-    def _answer_queries(self) -> None:
+    def _answer(self, query: zenoh.Query) -> None:
         key = keys.agent_key(self.run, self.id, "latest")
-        while (query := self.queryable.try_recv()) is not None:
-            try:
-                for payload in self.sent_log.since(parse_from(query)):
-                    query.reply(key, payload)
-            except ValueError as exc:
-                self.inbox.count("query")
-                query.reply_err(str(exc))
-            query.drop()
+        try:
+            for data in self.sent_log.since(parse_from(query)):
+                query.reply(key, data)
+        except ValueError as exc:
+            self.inbox.count("query")
+            query.reply_err(str(exc))
+        query.drop()
 
     def _publish(self, rec) -> None:
         payload = encode(Event.of(self.run, rec))
@@ -374,6 +402,7 @@ class AgentNode:
         """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""
         self.watch.undeclare()
         self.clock_q.undeclare()
+        self.matching.undeclare()
         for obj in [self.token, self.queryable, self.sub_control, *self.sub_event.values(),
                     *self.sub_relay.values(), self.pub_event, self.pub_relay, self.pub_status]:
             obj.undeclare()

@@ -7,16 +7,14 @@ from typing import Sequence
 
 import zenoh
 
-from protocol.netconfig import client_credentials, parse_credentials, settings, tls
+from protocol.netconfig import client_credentials, parse_credentials, tls
+from transport.config import make_config as transport_config
 
 
 def make_config(mode: str | None, connect: list[str], listen: list[str], config_file: str | None,
                 cfg: list[str], extra: Sequence[tuple[str, str]] = ()) -> zenoh.Config:
     """A client of the given router by default; ``-c`` file first, then the flags."""
-    conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    for key, value in settings(mode or "client", connect, listen, cfg, extra):
-        conf.insert_json5(key, value)
-    return conf
+    return transport_config(mode or "client", connect, listen, config_file, cfg, extra)
 
 
 def security(credentials: str | None, ca: str | None, cert: str | None,

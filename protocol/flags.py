@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
+import re
+from typing import Callable, NoReturn
 
 
 def add_zenoh_flags(p: argparse.ArgumentParser, mode: bool = True, connect: bool = True) -> None:
@@ -20,3 +23,51 @@ def add_zenoh_flags(p: argparse.ArgumentParser, mode: bool = True, connect: bool
     p.add_argument("--tls-ca", metavar="PEM", help="CA certificate that signed the other side (tls/ endpoints)")
     p.add_argument("--tls-cert", metavar="PEM", help="this side's TLS certificate")
     p.add_argument("--tls-key", metavar="PEM", help="this side's TLS private key")
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """Usage errors in one line naming the option (``etcnet run: error: argument --scale:
+    expected a finite number > 0, found 'nan'``), exit 2, no usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def number(minimum: float | None = None, above: float | None = None) -> Callable[[str], float]:
+    """An argparse type: a finite float, ``>= minimum`` or ``> above``."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        bad = not math.isfinite(value) or (minimum is not None and value < minimum) or (
+            above is not None and value <= above)
+        if bad:
+            bound = (f" >= {minimum:g}" if minimum is not None else
+                     f" > {above:g}" if above is not None else "")
+            raise argparse.ArgumentTypeError(f"expected a finite number{bound}, found {text!r}")
+        return value
+    return parse
+
+
+def integer(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer ``>= minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = minimum - 1
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, found {text!r}")
+        return value
+    return parse
+
+
+RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+
+
+def run_id(text: str) -> str:
+    """An argparse type: a run id is one key-expression chunk (no '/', '*', '$', '?', '#')."""
+    if not RUN_ID.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"expected 1-64 letters, digits, '_', '.' or '-', found {text!r}")
+    return text

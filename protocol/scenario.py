@@ -155,6 +155,9 @@ def load(path: str | Path) -> Scenario:
         raise ScenarioError("file", "an existing scenario file", f"no file {path}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("file", "valid TOML", str(exc)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+        raise ScenarioError("file", "a readable scenario file", f"{path}: {why}") from None
     data.setdefault("name", path.stem)
     return from_mapping(data)
 

@@ -12,7 +12,7 @@ from typing import Sequence
 from protocol.design import check, format_report
 from supervisor.scenarios import PAPER, scenario_from_args
 from protocol.errors import EtcnetError, TheoryError
-from protocol.flags import add_zenoh_flags
+from protocol.flags import OneLineParser, add_zenoh_flags, integer
 from protocol.scenario import INITS, RULES, load
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -75,7 +75,7 @@ def cmd_delay_proxy(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="etcnet", description=__doc__)
+    p = OneLineParser(prog="etcnet", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("check", help="check a scenario against Assumption 1 and Theorem 1")
     c.add_argument("scenario")
@@ -99,7 +99,7 @@ def parser() -> argparse.ArgumentParser:
     add_zenoh_flags(ro, mode=False, connect=False)
     ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
                     "credentials in DIR (made if missing, with --agents) and apply the ACL")
-    ro.add_argument("--agents", type=int, metavar="N", help="agents to make credentials for")
+    ro.add_argument("--agents", type=integer(1), metavar="N", help="agents to make credentials for")
     dp = sub.add_parser("delay-proxy", help="a TCP proxy that delays every byte (tc netem stand-in)")
     from supervisor.delayproxy import add_arguments as proxy_arguments
 
@@ -121,6 +121,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except (EtcnetError, ValueError) as exc:
         print(f"etcnet: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"etcnet: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

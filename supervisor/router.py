@@ -13,6 +13,7 @@ from protocol import keys
 from protocol.netconfig import tls
 from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import make_config
+from transport.session import open_session
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
@@ -38,7 +39,7 @@ def main(args: argparse.Namespace) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
     zenoh.init_log_from_env_or("error")
-    with zenoh.open(conf) as session:
+    with open_session(conf, [], print) as session:
         token = session.liveliness().declare_token(keys.router_alive())
         print(f"etcnet router: listening on {', '.join(listen)}", flush=True)
         done.wait()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -166,7 +167,8 @@ class Supervisor:
         argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
                 "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
                 "--rule", self.sc.trigger.rule, "--init", self.sc.init,
-                "--supervisor-grace", str(self.opts.supervisor_grace), *self.opts.agent_flags]
+                "--supervisor-grace", str(self.opts.supervisor_grace), "--parent", str(os.getpid()),
+                *self.opts.agent_flags]
         if self.opts.secrets is not None:
             argv += ["--credentials", str(self.opts.secrets.cred(agent_user(i)))]
         if self.opts.restart:

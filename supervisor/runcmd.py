@@ -11,13 +11,22 @@ from pathlib import Path
 import zenoh
 
 from protocol.errors import ScenarioError
+from protocol.flags import integer, number, run_id
 from protocol.netconfig import SUPERVISOR_USER, tls
 from protocol.scenario import INITS, RULES
+from protocol import keys
 from supervisor.endings import ENDINGS, Signals
+from transport.liveliness import live_tokens
+from transport.session import open_session
 from supervisor.run import RunOptions, Supervisor
 from supervisor.scenarios import scenario_from_args
 from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import free_port, make_config
+
+
+ROUTER_TIMEOUT_S = 30.0
+# a run longer than this in wall time is a mistyped --scale, not an experiment
+MAX_WALL_S = 86400.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -25,22 +34,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rule", choices=RULES)
     p.add_argument("--init", choices=INITS)
     p.add_argument("--out", help="run folder (default runs/<time>-<scenario>-<rule>)")
-    p.add_argument("--scale", type=float, help="sim seconds per wall second (default: run.scale)")
+    p.add_argument("--scale", type=number(above=0), help="sim seconds per wall second (default: run.scale)")
     p.add_argument("--external", action="store_true", help="wait for N agents started elsewhere")
-    p.add_argument("--run-id", help="run id (default: random); external agents need it")
-    p.add_argument("--telemetry-every", type=int, default=5, metavar="STEPS")
-    p.add_argument("--grace", type=float, default=3.0, metavar="SECONDS")
+    p.add_argument("--run-id", type=run_id, help="run id (default: random); external agents need it")
+    p.add_argument("--telemetry-every", type=integer(1), default=5, metavar="STEPS")
+    p.add_argument("--grace", type=number(minimum=0), default=3.0, metavar="SECONDS")
     p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
     p.add_argument("--restart", action="store_true",
                    help="agents checkpoint; one that dies is started again from its checkpoint")
-    p.add_argument("--supervisor-grace", type=float, default=5.0, metavar="SECONDS",
+    p.add_argument("--supervisor-grace", type=number(above=0), default=5.0, metavar="SECONDS",
                    help="agents stop if this supervisor's liveliness is gone this long")
     p.add_argument("--secure", nargs="?", const="", metavar="DIR",
                    help="user/password on every session and the router's access control; "
                         "credentials in DIR (default: the run folder's secrets/)")
+    p.add_argument("--router-timeout", type=number(above=0), default=ROUTER_TIMEOUT_S,
+                   metavar="SECONDS", help="with -e: give up when no router answered this long "
+                   f"(default {ROUTER_TIMEOUT_S:g})")
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of an unexpected error (always in log.txt)")
-    p.add_argument("--clock-tolerance", type=float, metavar="SECONDS",
+    p.add_argument("--clock-tolerance", type=number(minimum=0), metavar="SECONDS",
                    help="largest agent clock offset accepted at start (default: a tenth of a "
                         "step in wall time, h / (10 scale))")
 
@@ -71,6 +83,9 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError("--restart: the supervisor restarts only the agents it starts; restart an "
                          "external agent by hand with 'etcnet agent ... --checkpoint DIR --restore'")
     scale = args.scale or sc.run.scale
+    if sc.run.T / scale > MAX_WALL_S:
+        raise ValueError(f"--scale: {scale:g} makes T = {sc.run.T:g} s last {sc.run.T / scale:.3g} s "
+                         f"of wall time, more than a day (expected >= {sc.run.T / MAX_WALL_S:.3g})")
     run_id = args.run_id or secrets.token_hex(4)
     out = Path(args.out) if args.out else Path("runs") / (
         time.strftime("%Y%m%d-%H%M%S") + f"-{sc.name}-{sc.trigger.rule}-{run_id}")
@@ -80,14 +95,20 @@ def main(args: argparse.Namespace) -> int:
         listen = args.listen or [f"tcp/127.0.0.1:{free_port()}"]
         endpoint = listen[0].replace("0.0.0.0", "127.0.0.1")
         mode = args.mode or "router"
+    _writable(out)
     extra, creds = _security(args, out, sc.N, embedded=not args.connect)
+    if args.connect:
+        # a supervisor gives up on a router that never answers (agents started by hand wait)
+        extra = extra + [("connect/timeout_ms", str(int(args.router_timeout * 1000)))]
     conf = make_config(mode, args.connect, listen, args.config, args.cfg, extra)
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
                       endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
                       secrets=creds, supervisor_grace=args.supervisor_grace,
                       client=mode == "client", restart=args.restart)
     zenoh.init_log_from_env_or("error")
-    with zenoh.open(conf) as session:
+    with open_session(conf, args.connect, lambda line: print(f"etcnet run: {line}", flush=True)) as session:
+        if args.connect:
+            _no_other_supervisor(session, run_id)
         sup = Supervisor(session, sc, opts)
         sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale {scale:g}, "
                     f"{mode} session on {endpoint}; folder {out}")
@@ -98,6 +119,23 @@ def main(args: argparse.Namespace) -> int:
             sup.close()
     print(f"wrote {out / 'report.md'}")
     return _say_ending(summary, sup.trace if args.debug else None)
+
+
+def _writable(out: Path) -> None:
+    """``--out`` must be a folder we can write (made if missing)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".etcnet-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(f"--out {out}: expected a writable folder ({exc.strerror})") from None
+
+
+def _no_other_supervisor(session: zenoh.Session, run_id: str) -> None:
+    """Two supervisors on one run id would both send the start: refuse the second."""
+    if live_tokens(session, keys.supervisor_alive(run_id)):
+        raise ValueError(f"--run-id {run_id}: a supervisor of this run is already live on that router")
 
 
 def _say_ending(summary: dict, trace: str | None) -> int:

@@ -4,11 +4,7 @@ from __future__ import annotations
 
 import socket
 
-from typing import Sequence
-
-import zenoh
-
-from protocol.netconfig import settings
+from transport.config import make_config  # noqa: F401 - the supervisor's name for it
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -18,10 +14,3 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def make_config(mode: str, connect: list[str], listen: list[str], config_file: str | None,
-                cfg: list[str], extra: Sequence[tuple[str, str]] = ()) -> zenoh.Config:
-    """``-c`` file first, then the defaults and the flags."""
-    conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    for key, value in settings(mode, connect, listen, cfg, extra):
-        conf.insert_json5(key, value)
-    return conf

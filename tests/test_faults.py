@@ -28,8 +28,10 @@ def _gone(pids) -> bool:
     return True
 
 
-def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path, capsys):
-    out, grace = tmp_path / "run", 2.0
+def test_sigkill_of_the_supervisor_stops_every_agent_it_launched_at_once(tmp_path, capsys):
+    """The kernel tells a launched agent its parent died (PR_SET_PDEATHSIG): it stops at once,
+    not after the liveliness grace, which is for a supervisor cut off by the network."""
+    out, grace = tmp_path / "run", 5.0
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
                             "--scale", "1", "--out", str(out), "--supervisor-grace", str(grace)],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
@@ -40,7 +42,7 @@ def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path, 
         sup.send_signal(signal.SIGKILL)
         killed = time.monotonic()
         sup.wait(timeout=10)
-        wait_for(lambda: _gone(pids), grace + 2.0, f"every agent gone within {grace + 2:g} s")
+        wait_for(lambda: _gone(pids), LIMITS.event, "every agent gone")
         took = time.monotonic() - killed
     finally:
         sup.kill()
@@ -49,9 +51,9 @@ def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path, 
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-    assert grace <= took + 0.2, f"agents stopped after {took:.2f} s, before the grace"
     with capsys.disabled():
         print(f"\nsupervisor SIGKILL: every agent gone after {took:.2f} s (grace {grace:g} s)")
+    assert took < grace, f"agents stopped after {took:.2f} s, as late as the grace"
     logs = "".join(p.read_text() for p in (out / "agents").glob("*.log"))
     assert len(list((out / "agents").glob("*.log"))) == 6
     assert "Traceback" not in logs, logs[-2000:]

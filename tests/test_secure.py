@@ -9,6 +9,7 @@ import pytest
 import zenoh
 
 from protocol import keys
+from protocol.bodies import Stop
 from protocol.messages import Control, Event, encode
 from protocol.netconfig import client_credentials
 from supervisor.secrets import read_credentials
@@ -54,7 +55,7 @@ def test_secure_run_refuses_strangers_and_drops_impersonation(tmp_path, paper):
                 # as agent 5 on agent 4's own key: passes the router, the decode rejects it
                 keys.agent_key(run, 4, "event"): encode(Event(run, 5, 10**6, 1, [9.0, 9.0], [0.0] * 10)),
                 # as the supervisor: stop everyone
-                keys.control_key(run): encode(Control(run, "stop", {})),
+                keys.control_key(run): encode(Control(run, Stop("end"))),
             }
             for key, payload in forged.items():
                 session.put(key, payload)

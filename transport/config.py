@@ -1,0 +1,47 @@
+"""A ``zenoh.Config`` from the standard flags, with Zenoh's errors turned into one line."""
+
+from __future__ import annotations
+
+import re
+from typing import Sequence
+
+import zenoh
+
+from protocol.netconfig import settings
+
+# Zenoh's messages end with the Rust source location, of no use to a user
+_LOCATION = re.compile(r"\s+at /\S+\.rs:\d+\.?")
+_JSON5 = re.compile(r'Json5Err\(Message \{ msg: "(.*?)", location')
+
+
+def reason(exc: BaseException) -> str:
+    """Zenoh's error text without source locations and wrappers."""
+    text = str(exc)
+    m = _JSON5.search(text)
+    text = m.group(1) if m else text
+    return _LOCATION.sub("", text).strip()
+
+
+def make_config(mode: str, connect: Sequence[str], listen: Sequence[str], config_file: str | None,
+                cfg: Sequence[str], extra: Sequence[tuple[str, str]] = ()) -> zenoh.Config:
+    """``-c`` file first, then the defaults and the flags; ValueError names the flag at fault."""
+    try:
+        conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    except zenoh.ZError as exc:
+        raise ValueError(f"-c {config_file}: {reason(exc)}") from None
+    for key, value in settings(mode, connect, listen, cfg, extra):
+        try:
+            conf.insert_json5(key, value)
+        except zenoh.ZError as exc:
+            raise ValueError(f"{_flag_of(key)}: {reason(exc)}") from None
+    return conf
+
+
+def _flag_of(key: str) -> str:
+    if key.startswith("connect/"):
+        return "-e"
+    if key.startswith("listen/"):
+        return "-l"
+    if key == "mode":
+        return "-m"
+    return f"--cfg {key}"
