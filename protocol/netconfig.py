@@ -9,7 +9,9 @@ from __future__ import annotations
 import json
 from typing import Sequence
 
-LEASE_MS = 1000
+# Zenoh's default lease: a process that dies is seen at once by its TCP close, so a short
+# lease buys nothing but keep-alives (CPU while waiting) and false losses on a busy host
+LEASE_MS = 10000
 
 
 def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
@@ -36,6 +38,10 @@ def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
         pairs.append(("connect/endpoints", json.dumps(list(connect))))
         # a client started before its router waits for it instead of failing at once
         pairs.append(("connect/timeout_ms", "-1"))
+        # retry a lost router every second, not with Zenoh's back-off up to 4 s: every client
+        # is back within about a second of the router, so the supervisor judges them together
+        pairs.append(("connect/retry", "{period_init_ms: 1000, period_max_ms: 1000, "
+                      "period_increase_factor: 1}"))
     if listen:
         pairs.append(("listen/endpoints", json.dumps(list(listen))))
     pairs += list(extra)

@@ -16,8 +16,9 @@ if TYPE_CHECKING:
     from supervisor.run import Progress
 
 MAX_RESTARTS = 3
-# agents cut off with the router that are not back this long after it are lost
-COME_BACK_S = 3.0
+# agents cut off with the router that are not back this long after it are lost; a DELETE
+# seen this long after an outage is judged with it (it may be drained after the router is back)
+COME_BACK_S = 5.0
 
 
 class RouterWatch:
@@ -30,6 +31,14 @@ class RouterWatch:
     def down(self) -> bool:
         """A client of a router that has none connected: cut off from every agent."""
         return self.client and not list(self.s.info.routers_zid())
+
+    def cut_off(self) -> bool:
+        """Down now, or back from an outage less than :data:`COME_BACK_S` ago: a DELETE seen
+        now belongs to the outage, whatever order the two were noticed in."""
+        if self.down():
+            return True
+        out = self.p.outages
+        return bool(out) and out[-1][1] is not None and time.time() - out[-1][1] < COME_BACK_S
 
     def poll(self) -> None:
         """Open or close an outage; agents not back in time after one are lost."""

@@ -215,8 +215,13 @@ class Supervisor:
                                  f"(exit codes; see {self.opts.out / 'agents'})")
             if time.monotonic() > deadline:
                 raise NotStarted("join_timeout", f"timed out after {self.opts.join_timeout:g} s "
-                                 f"waiting for {what}")
+                                 f"waiting for {what} ({self._who()})")
             time.sleep(POLL_S)
+
+    def _who(self) -> str:
+        everyone = set(range(1, self.sc.N + 1))
+        return (f"joined {sorted(self.p.joined)}, ready {sorted(self.p.ready)}, missing "
+                f"{sorted(everyone - self.p.joined)}")
 
     def _monitor(self) -> None:
         T_wall = self.sc.run.T / self.opts.scale
@@ -293,7 +298,7 @@ class Supervisor:
                 if self.p.stopping:
                     self.p.left.add(agent)  # judged once the stop is over: summary or lost
                     continue
-                if self.router.down():
+                if self.router.cut_off():
                     self.p.away.add(agent)  # not lost: cut off with us, expected back
                     continue
                 self.p.lost[agent] = time.time()

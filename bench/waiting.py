@@ -1,0 +1,89 @@
+"""CPU of agents waiting for a supervisor that has not come: 20 clients of an ``etcnet router``.
+
+Each agent holds an open session, its subscribers and its token, and blocks on its inbound
+queue (agent/inbound.py). CPU time per agent is read from /proc/<pid>/stat (utime + stime)
+at the start and the end of a 5 s window, after every agent has joined (its liveliness token
+is visible). Target (issue 9): at most 0.2 % of a core each.
+
+    .venv/bin/python bench/waiting.py [--agents 20] [--window 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import zenoh
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from bench.realtime import random_scenario  # noqa: E402
+from protocol import keys  # noqa: E402
+from supervisor.session import free_port, make_config  # noqa: E402
+from transport.liveliness import live_tokens  # noqa: E402
+
+TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int, thread: bool = False) -> float:
+    """utime + stime of the process (or of its main thread only)."""
+    path = f"/proc/{pid}/task/{pid}/stat" if thread else f"/proc/{pid}/stat"
+    fields = Path(path).read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--agents", type=int, default=20)
+    ap.add_argument("--window", type=float, default=5.0)
+    a = ap.parse_args()
+    port, run = free_port(), "waiting1"
+    endpoint = f"tcp/127.0.0.1:{port}"
+    with tempfile.TemporaryDirectory() as tmp:
+        sc = Path(tmp) / "s.toml"
+        sc.write_text(random_scenario(a.agents, 4.0))
+        procs = [subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", endpoint],
+                                  cwd=REPO, stdout=subprocess.DEVNULL)]
+        try:
+            procs += [subprocess.Popen([sys.executable, "-m", "agent", str(sc), "--id", str(i),
+                                        "--run", run, "-e", endpoint], cwd=REPO,
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                      for i in range(1, a.agents + 1)]
+            with zenoh.open(make_config("client", [endpoint], [], None, [])) as s:
+                deadline = time.monotonic() + 120
+                while len(live_tokens(s, keys.all_agents(run, "alive"))) < a.agents:
+                    if time.monotonic() > deadline:
+                        raise SystemExit("agents did not all join within 120 s")
+                    time.sleep(0.5)  # a bench waiting for setup, not a waiting phase of ours
+            time.sleep(1.0)  # let the joins' own work settle before the window
+            agents = procs[1:]
+            before = {p.pid: (cpu_seconds(p.pid), cpu_seconds(p.pid, True)) for p in agents}
+            t0 = time.monotonic()
+            time.sleep(a.window)
+            wall = time.monotonic() - t0
+            for k, what in ((0, "whole process (Zenoh's threads included)"), (1, "main thread")):
+                used = sorted((cpu_seconds(p.pid, k == 1) - before[p.pid][k]) / wall * 100
+                              for p in agents)
+                print(f"{a.agents} waiting agents over {wall:.1f} s, {what}: CPU per agent mean "
+                      f"{sum(used) / len(used):.3f} %, max {used[-1]:.3f} %, min {used[0]:.3f} % "
+                      f"of a core")
+            print(f"(clock tick {1000 / TICKS:.0f} ms: one tick over the window is "
+                  f"{100 / TICKS / wall:.2f} %)")
+        finally:
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+
+
+if __name__ == "__main__":
+    main()
