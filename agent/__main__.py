@@ -23,6 +23,7 @@ def main(conf: zenoh.Config, scenario: Scenario, opts: AgentOptions) -> int:
     with open_session(conf, opts.connect, say) as session:
         say(f"session open ({', '.join(opts.connect) or 'configured endpoints'}), run {opts.run}")
         node = AgentNode(session, scenario, opts)
+        say("joined (liveliness token declared); waiting for the supervisor's handshake")
         try:
             return node.main()
         finally:

@@ -139,20 +139,27 @@ class AgentNode:
                 self._handshake()
                 self._initial_records()
                 self._status(self._ready())
+                self._say("ready (handshake done, every initial record held)")
                 start = self._wait_control("start")
                 self.t0, self.scale = start.body.t0, start.body.scale
+                self._say(f"start: t0 = {self.t0:.3f}, scale {self.scale:g}")
             self._realtime(self.t0, self.scale)
         except Stopped:
             pass
         if self.ckpt is not None:
             self.ckpt.flush()
         self._status(self.summary())
+        self._say(f"stopped at step {self.core.s}; summary sent"
+                  + (" (the supervisor was gone)" if self.supervisor_lost else ""))
         if not self.stopping:
             try:
                 self._wait_control("stop", timeout=self.opts.stop_grace)
             except Stopped:
                 pass
         return 0
+
+    def _say(self, line: str) -> None:
+        print(f"etcnet agent {self.id}: {line}", flush=True)
 
     def _now(self) -> float:
         return time.time() + self.opts.clock_offset
@@ -226,6 +233,8 @@ class AgentNode:
                 self.refetch.ask(back, self.inbox.last_seq.get(back, -1) + 1)
         elif tag == "supervisor":
             self.watch.on_supervisor(data[1])
+            self._say("supervisor " + ("here" if data[1] else "gone: stopping after "
+                                       f"{self.opts.supervisor_grace:g} s unless it comes back"))
         elif tag == "matching":
             self.matched = data
 

@@ -44,4 +44,5 @@ def main(args: argparse.Namespace) -> int:
         print(f"etcnet router: listening on {', '.join(listen)}", flush=True)
         done.wait()
         token.undeclare()
+    print("etcnet router: stopped", flush=True)
     return 0

@@ -26,6 +26,8 @@ from supervisor.recorder import Recorder
 from supervisor.secrets import Secrets
 
 POLL_S = 0.002
+# while waiting for external agents, a line on who joined and who is missing this often
+WHO_EVERY_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -207,7 +209,12 @@ class Supervisor:
 
     def _wait(self, done, what: str) -> None:
         deadline = time.monotonic() + self.opts.join_timeout
+        next_note = time.monotonic() + WHO_EVERY_S
         while not done():
+            if self.opts.external and time.monotonic() >= next_note:
+                # external agents are started by hand: say who is still missing
+                self.rec.log(f"waiting for {what}: {self._who()}")
+                next_note += WHO_EVERY_S
             self._drain()
             dead = self.launcher.dead()
             if dead:

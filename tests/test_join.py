@@ -53,3 +53,52 @@ def test_an_agent_with_another_scenario_is_refused_by_name_with_both_hashes(tmp_
     assert codes == [0] * 6  # every agent stopped by the supervisor, none left waiting
     s = json.loads((out / "summary.json").read_text())
     assert s["ending"] == "refused" and "agent 3" in s["refused"]
+
+
+def test_a_stop_ends_agents_at_once_whatever_the_step_length(tmp_path):
+    """Scale 0.001: one step is 10 s of wall time. SIGTERM to the supervisor right after the
+    start: its stop must wake every agent out of its wait, not at the next boundary."""
+    import signal
+    import time
+
+    import zenoh
+
+    from protocol import keys
+    from protocol.messages import Control, Expect, decode
+    from supervisor.session import make_config
+
+    port, run, out = free_port(), "longstep1", tmp_path / "run"
+    endpoint = f"tcp/127.0.0.1:{port}"
+    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(PAPER), "--scale", "0.001",
+                            "--run-id", run, "-l", endpoint, "--out", str(out)], cwd=REPO,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        with zenoh.open(make_config("client", [endpoint], [], None, [])) as s:
+            control = s.declare_subscriber(keys.control_key(run))
+            deadline = time.monotonic() + LIMITS.start
+            while time.monotonic() < deadline:
+                sample = control.recv()
+                if decode(sample.payload.to_bytes(), Expect(run), Control).kind == "start":
+                    break
+            control.undeclare()
+        time.sleep(1.0)  # into the first 10 s step: every agent is waiting for its deadline
+        sent = time.monotonic()
+        sup.send_signal(signal.SIGTERM)
+        _, err = sup.communicate(timeout=LIMITS.event)
+        took = time.monotonic() - sent
+    finally:
+        sup.kill()
+    summary = json.loads((out / "summary.json").read_text())
+    stamps = {}  # seconds on the supervisor's log clock
+    for line in (out / "log.txt").read_text().splitlines():
+        t = float(line[1:line.index("s]")])
+        if "interrupted (SIGTERM)" in line:
+            stamps["stop"] = t
+        elif ": summary at step" in line:
+            stamps["last summary"] = t
+    stopped_in = stamps["last summary"] - stamps["stop"]
+    print(f"\nstep of 10 s: every summary {stopped_in:.3f} s after the stop, supervisor exited "
+          f"{took:.2f} s after SIGTERM, agents {summary['agent_status']}")
+    assert stopped_in < 1.0
+    assert sup.returncode == 143, err  # the exit itself waits for the report (timed elsewhere)
+    assert summary["agent_status"] == ["stopped"] * 6 and summary["steps_done"] == [0] * 6
