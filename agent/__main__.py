@@ -13,6 +13,7 @@ from agent.session import make_config, security
 from protocol.errors import EtcnetError
 from protocol.flags import OneLineParser, add_zenoh_flags, integer, number, run_id
 from protocol.scenario import INITS, RULES, Scenario, load
+from transport.agent import AgentLink
 from transport.session import open_session
 
 
@@ -22,7 +23,8 @@ def main(conf: zenoh.Config, scenario: Scenario, opts: AgentOptions) -> int:
     say = lambda line: print(f"etcnet agent {opts.agent_id}: {line}", flush=True)  # noqa: E731
     with open_session(conf, opts.connect, say) as session:
         say(f"session open ({', '.join(opts.connect) or 'configured endpoints'}), run {opts.run}")
-        node = AgentNode(session, scenario, opts)
+        node = AgentNode(scenario, opts, lambda put, reply, nbrs: AgentLink(
+            session, opts.run, opts.agent_id, nbrs, put, reply))
         say("joined (liveliness token declared); waiting for the supervisor's handshake")
         try:
             return node.main()

@@ -4,6 +4,19 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+
+class Clock(Protocol):
+    """Wall-clock and monotonic time, injected into the runtime (``agent.memory.FakeClock``
+    in unit tests)."""
+
+    def time(self) -> float: ...
+
+    def monotonic(self) -> float: ...
+
+
+SYSTEM: Clock = time  # the module has both functions
 
 
 @dataclass
@@ -20,13 +33,14 @@ class RealTimeClock:
     overruns: int = 0
     max_lag: float = 0.0
     overrun_steps: list[int] = field(default_factory=list)
+    wall: Callable[[], float] = time.time
 
     @property
     def step_wall(self) -> float:
         return self.h / self.scale
 
     def now(self) -> float:
-        return time.time() + self.offset
+        return self.wall() + self.offset
 
     def deadline(self, step: int) -> float:
         return self.t0 + step * self.step_wall

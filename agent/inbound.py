@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import queue
 import time
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 
 class Item(NamedTuple):
@@ -32,13 +32,6 @@ class Inbound:
     def put(self, tag: str, agent: int | None = None, data: Any = None) -> None:
         self.q.put(Item(tag, agent, data))
 
-    def handler(self, tag: str, agent: int | None = None,
-                convert: Callable[[Any], Any] = lambda x: x) -> Callable[[Any], None]:
-        """A Zenoh callback that queues ``convert(sample)`` under ``tag``."""
-        def callback(obj: Any) -> None:
-            self.q.put(Item(tag, agent, convert(obj)))
-        return callback
-
     def get(self, until: float | None) -> Item | None:
         """The next item, waiting at most until monotonic time ``until`` (None: no limit)."""
         if until is None:
@@ -48,8 +41,3 @@ class Inbound:
             return self.q.get_nowait() if left <= 0 else self.q.get(timeout=left)
         except queue.Empty:
             return None
-
-
-def payload(sample: Any) -> bytes:
-    """The bytes of a Zenoh sample (taken in the callback: the sample is not kept)."""
-    return sample.payload.to_bytes()

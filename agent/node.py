@@ -12,14 +12,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import zenoh
 
 from agent import checkpoint
-from agent.clock import RealTimeClock
-from agent.inbound import Inbound, Item, payload
-from agent.refetch import Refetcher, SentLog, parse_from
+from agent.clock import SYSTEM, Clock, RealTimeClock
+from agent.inbound import Inbound, Item
+from agent.refetch import Refetcher, SentLog
 from agent.watch import Watch
-from protocol import keys
 from protocol.core import AgentCore
 from protocol.handshake import Handshake, handshake_rounds
 from protocol.bodies import ClockReply, Ready, Summary, Telemetry
@@ -48,6 +46,10 @@ class AgentOptions:
     connect: tuple[str, ...] = ()
 
 
+# connect(put, clock_reply, neighbours) -> the link the runtime publishes on
+Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
+
+
 class Stopped(Exception):
     """Stop requested (control message, SIGTERM or SIGINT)."""
 
@@ -57,16 +59,18 @@ class AgentNode:
 
     Parameters
     ----------
-    session : zenoh.Session
-        An open session; the caller closes it.
+    connect : callable
+        ``connect(put, clock_reply, neighbours)``: the link (``transport.agent.AgentLink`` over
+        Zenoh, ``agent.memory.MemoryLink`` in tests) that feeds ``put`` and publishes.
     scenario : Scenario
         The scenario with the rule and init the supervisor asked for.
     opts : AgentOptions
         Id, run id, telemetry rate, clock offset.
     """
 
-    def __init__(self, session: zenoh.Session, scenario: Scenario, opts: AgentOptions) -> None:
-        self.s, self.sc, self.opts = session, scenario, opts
+    def __init__(self, scenario: Scenario, opts: AgentOptions, connect: Connect,
+                 clock: Clock = SYSTEM, inbound: Inbound | None = None) -> None:
+        self.sc, self.opts, self.clk = scenario, opts, clock
         self.id, self.run = opts.agent_id, opts.run
         self.model = Model(scenario)
         self.core = AgentCore(self.model, self.id)
@@ -77,7 +81,7 @@ class AgentNode:
         self.supervisor_lost = False
         self.sent = {"events": 0, "event_bytes": 0, "handshake": 0, "handshake_bytes": 0}
         self.sent_log = SentLog()
-        self.refetch = Refetcher(session, self.run)
+        self.refetch = Refetcher(lambda j, first: self.link.fetch(j, first), clock.monotonic)
         self.clock: RealTimeClock | None = None
         S = scenario.run.steps
         self.x_log = np.zeros((S + 1, self.model.n))
@@ -89,38 +93,23 @@ class AgentNode:
         self.ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
             checkpoint.path_for(Path(opts.checkpoint_dir), self.id))
         self.t0 = self.scale = 0.0
-        self.inbound = Inbound()
+        self.inbound = Inbound() if inbound is None else inbound
         self.controls: list[Control] = []
+        self.awaiting: str | None = None  # the control kind the current phase waits for
+        self.ignored_controls = 0
         self.relays: list = []
         self.matched = False
         self.missing_initial = {j + 1 for j in self.core.in_nb}
         self.pub_wall: list[float] = []
         self.recv_wall: list[tuple[int, int, float]] = []
-        self._declare()
+        self._declare(connect)
 
-    def _declare(self) -> None:
-        s, run, q = self.s, self.run, self.inbound
-        block = dict(congestion_control=zenoh.CongestionControl.BLOCK,
-                     reliability=zenoh.Reliability.RELIABLE)
-        self.pub_event = s.declare_publisher(keys.agent_key(run, self.id, "event"), **block)
-        self.pub_relay = s.declare_publisher(keys.agent_key(run, self.id, "handshake"), **block)
-        self.pub_status = s.declare_publisher(keys.agent_key(run, self.id, "status"), **block)
+    def _declare(self, connect: Connect) -> None:
         nbrs = [j + 1 for j in self.core.in_nb]
-        # every callback only queues (see agent/inbound.py); the main thread does the work
-        self.sub_event = {j: s.declare_subscriber(keys.agent_key(run, j, "event"),
-                                                  q.handler("event", j, payload)) for j in nbrs}
-        self.sub_relay = {j: s.declare_subscriber(keys.agent_key(run, j, "handshake"),
-                                                  q.handler("relay", j, payload)) for j in nbrs}
-        self.sub_control = s.declare_subscriber(keys.control_key(run), q.handler("control", None, payload))
-        self.queryable = s.declare_queryable(keys.agent_key(run, self.id, "latest"), q.handler("query"))
-        self.matching = self.pub_event.declare_matching_listener(
-            q.handler("matching", None, lambda status: status.matching))
-        self.watch = Watch(s, run, nbrs, q)
-        # the one callback that answers itself: a clock reading is only worth something if
-        # taken on arrival
-        self.clock_q = s.declare_queryable(keys.agent_key(run, self.id, "clock"), self._on_clock_query)
-        # the token comes last: when the supervisor sees it, every subscriber above exists
-        self.token = s.liveliness().declare_token(keys.agent_key(run, self.id, "alive"))
+        self.neighbours = nbrs
+        self.watch = Watch(nbrs, self.clk.monotonic)
+        # the link's callbacks only queue (agent/inbound.py); this thread does the work
+        self.link = connect(self.inbound.put, self._clock_reply, nbrs)
 
     # ---- phases ------------------------------------------------------------------
     def main(self) -> int:
@@ -162,15 +151,15 @@ class AgentNode:
         print(f"etcnet agent {self.id}: {line}", flush=True)
 
     def _now(self) -> float:
-        return time.time() + self.opts.clock_offset
+        return self.clk.time() + self.opts.clock_offset
 
     def _ready(self) -> Ready:
         return Ready(socket.gethostname(), os.getpid(), self.hash)
 
-    def _on_clock_query(self, query: zenoh.Query) -> None:
-        reply = ClockReply(self._now(), socket.gethostname(), os.getpid())
-        query.reply(keys.agent_key(self.run, self.id, "clock"),
-                    encode(Status(self.run, self.id, reply)))
+    def _clock_reply(self) -> bytes:
+        """Called by the link on the query's arrival (its own thread): read the clock now."""
+        return encode(Status(self.run, self.id, ClockReply(self._now(), socket.gethostname(),
+                                                           os.getpid())))
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
         self.stopping = True
@@ -178,12 +167,14 @@ class AgentNode:
 
     def _wait_control(self, kind: str, timeout: float | None = None) -> Control:
         """Block until a control message of ``kind``; Stopped after ``timeout`` s."""
-        until = None if timeout is None else time.monotonic() + timeout
+        until = None if timeout is None else self.clk.monotonic() + timeout
+        self.awaiting = kind
         self._until(lambda: any(c.kind == kind for c in self.controls), until)
         if not any(c.kind == kind for c in self.controls):
             raise Stopped()
         msg = next(c for c in self.controls if c.kind == kind)
         self.controls.remove(msg)
+        self.awaiting = None
         return msg
 
     def _until(self, done: Callable[[], bool], until: float | None) -> None:
@@ -199,7 +190,7 @@ class AgentNode:
             if item is not None:
                 self._take(item)
                 continue
-            now = time.monotonic()
+            now = self.clk.monotonic()
             if gone is not None and now >= gone:
                 self.supervisor_lost = self.stopping = True
                 raise Stopped()
@@ -222,8 +213,10 @@ class AgentNode:
             if msg is not None and msg.kind == "stop":
                 self.stopping = True
                 raise Stopped()
-            if msg is not None:
+            if msg is not None and msg.kind == self.awaiting:
                 self.controls.append(msg)
+            elif msg is not None:
+                self.ignored_controls += 1  # well formed, but not what this phase waits for
         elif tag == "query":
             self._answer(data)
         elif tag == "alive":
@@ -237,6 +230,10 @@ class AgentNode:
                                        f"{self.opts.supervisor_grace:g} s unless it comes back"))
         elif tag == "matching":
             self.matched = data
+        elif tag == "fetched":
+            self._take_event(j, data, fetched=True)
+        elif tag == "fetch_done":
+            self.refetch.done(j)
 
     def _handshake(self) -> None:
         rounds = handshake_rounds(self.model.adj, self.sc.init, self.model.has_theta)
@@ -255,7 +252,7 @@ class AgentNode:
 
     def _publish_relay(self) -> None:
         payload = encode(Relay.of(self.run, self.hs.message()))
-        self.pub_relay.put(payload)
+        self.link.publish("handshake", payload)
         self.sent["handshake"] += 1
         self.sent["handshake_bytes"] += len(payload)
 
@@ -268,14 +265,14 @@ class AgentNode:
     def _realtime(self, t0: float, scale: float) -> None:
         core, S = self.core, self.sc.run.steps
         self.clock = clock = RealTimeClock(t0, self.sc.run.h, scale, self.opts.clock_offset,
-                                           **self._clock_before)
+                                           wall=self.clk.time, **self._clock_before)
         every = self.opts.telemetry_every
         # nothing in the loop makes reference cycles: a collector pause would only cost deadlines
         gc.collect()
         gc.disable()
         while core.s < S:
             # records are taken as they arrive; the core queues them for their due boundary
-            self._until(lambda: False, time.monotonic() + clock.ahead(core.s + 1))
+            self._until(lambda: False, self.clk.monotonic() + clock.ahead(core.s + 1))
             clock.mark(core.s + 1)
             self._refetch()
             rec = core.advance()
@@ -316,23 +313,23 @@ class AgentNode:
         self.t0, self.scale, self._clock_before = d["t0"], d["scale"], d["clock"]
         self._log_step()
         h, S = self.sc.run.h, self.sc.run.steps
-        now = int((time.time() + self.opts.clock_offset - self.t0) * self.scale / h)
+        now = int((self._now() - self.t0) * self.scale / h)
         restored = core.s
         while core.s < min(now, S):
             core.coast(1)
             self._log_step()
-        for j in self.sub_event:
+        for j in self.neighbours:
             self.refetch.ask(j, self.inbox.last_seq.get(j, -1) + 1)
         self._wait_matching()
         self._publish(core.fresh_record())
         core.control()
         self.restarts.append({"checkpoint_step": restored, "resumed_step": core.s,
-                              "wall": time.time()})
+                              "wall": self.clk.time()})
 
     def _wait_matching(self) -> None:
         # a fresh session: publish only once the router has told it who subscribes
-        self.matched = self.pub_event.matching_status.matching
-        self._until(lambda: self.matched, time.monotonic() + MATCH_TIMEOUT_S)
+        self.matched = self.link.matching()
+        self._until(lambda: self.matched, self.clk.monotonic() + MATCH_TIMEOUT_S)
 
     def _log_step(self) -> None:
         self.x_log[self.core.s] = self.core.x
@@ -340,9 +337,7 @@ class AgentNode:
 
     # ---- helpers ---------------------------------------------------------------------
     def _refetch(self) -> None:
-        for j, data in self.refetch.poll():
-            self._take_event(j, data, fetched=True)
-        for j in self.sub_event:
+        for j in self.neighbours:
             first = self.inbox.first_missing(j)
             if first is not None:
                 self.refetch.ask(j, first)
@@ -356,17 +351,16 @@ class AgentNode:
             self.missing_initial.discard(j)
             return
         self.core.receive(ev.record())
-        self.recv_wall.append((ev.agent, ev.seq, time.time()))
+        self.recv_wall.append((ev.agent, ev.seq, self.clk.time()))
 
-    def _answer(self, query: zenoh.Query) -> None:
-        key = keys.agent_key(self.run, self.id, "latest")
+    def _answer(self, query) -> None:
         try:
-            for data in self.sent_log.since(parse_from(query)):
-                query.reply(key, data)
+            first = query.first()
         except ValueError as exc:
             self.inbox.count("query")
-            query.reply_err(str(exc))
-        query.drop()
+            query.answer([], str(exc))
+            return
+        query.answer(self.sent_log.since(first))
 
     def _publish(self, rec) -> None:
         payload = encode(Event.of(self.run, rec))
@@ -374,13 +368,13 @@ class AgentNode:
         if self.ckpt is not None and self.t0:
             # on disk before it is sent: a restarted agent must never reuse its sequence number
             self._checkpoint(now=True)
-        self.pub_event.put(payload)
-        self.pub_wall.append(time.time())
+        self.link.publish("event", payload)
+        self.pub_wall.append(self.clk.time())
         self.sent["events"] += 1
         self.sent["event_bytes"] += len(payload)
 
     def _status(self, body: Ready | Telemetry | Summary) -> None:
-        self.pub_status.put(encode(Status(self.run, self.id, body)))
+        self.link.publish("status", encode(Status(self.run, self.id, body)))
 
     def _counters(self) -> dict:
         c, clock = self.core.counters, self.clock
@@ -409,9 +403,4 @@ class AgentNode:
 
     def close(self) -> None:
         """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""
-        self.watch.undeclare()
-        self.clock_q.undeclare()
-        self.matching.undeclare()
-        for obj in [self.token, self.queryable, self.sub_control, *self.sub_event.values(),
-                    *self.sub_relay.values(), self.pub_event, self.pub_relay, self.pub_status]:
-            obj.undeclare()
+        self.link.close()

@@ -2,37 +2,17 @@
 
 Queries are issued on events only (a sequence gap, a neighbour's liveliness token coming
 back, a restart): every ``get`` costs memory on the querying side (ZENOH-NOTES), so none
-is issued in a polling loop. Replies are polled without blocking from the real-time loop.
+is issued in a polling loop. Replies arrive on the agent's inbound queue like any record.
 """
 
 from __future__ import annotations
 
-import time
 from collections import deque
+from typing import Callable
 
-import zenoh
-
-from protocol import keys
 from protocol.messages import MAX_GAP
 
-QUERY_TIMEOUT_S = 1.0
 RETRY_S = 0.2
-
-
-def selector(run: str, agent: int, first: int | None) -> str:
-    """``.../agent/<j>/latest`` (the newest record) or ``...?from=K`` (every kept one >= K)."""
-    key = keys.agent_key(run, agent, "latest")
-    return key if first is None else f"{key}?from={first}"
-
-
-def parse_from(query: zenoh.Query) -> int | None:
-    """The ``from`` parameter of a query; ValueError names it if it is not an integer >= 0."""
-    raw = query.parameters.get("from")
-    if raw is None:
-        return None
-    if not raw.isdigit():
-        raise ValueError(f"from: expected an integer >= 0, found {raw!r}")
-    return int(raw)
 
 
 class SentLog:
@@ -53,37 +33,34 @@ class SentLog:
 
 
 class Refetcher:
-    """At most one outstanding query per in-neighbour, retried after :data:`RETRY_S`."""
+    """At most one outstanding query per in-neighbour, retried after :data:`RETRY_S`.
 
-    def __init__(self, session: zenoh.Session, run: str) -> None:
-        self.s, self.run = session, run
-        self.pending: dict[int, zenoh.handlers.Handler] = {}
+    Parameters
+    ----------
+    fetch : callable
+        ``fetch(agent, first)`` sends the query; its replies and its end come back on the
+        agent's inbound queue (``fetched``, ``fetch_done``).
+    monotonic : callable
+        The runtime's clock.
+    """
+
+    def __init__(self, fetch: Callable[[int, int | None], None], monotonic: Callable[[], float]) -> None:
+        self.fetch, self.monotonic = fetch, monotonic
+        self.pending: set[int] = set()
         self.not_before: dict[int, float] = {}
         self.queries = 0
 
     def ask(self, agent: int, first: int | None) -> None:
         """Query ``agent`` for its records from ``first`` (None: its newest), unless a query
         to it is still out or was sent less than :data:`RETRY_S` ago."""
-        now = time.monotonic()
+        now = self.monotonic()
         if agent in self.pending or now < self.not_before.get(agent, 0.0):
             return
-        self.pending[agent] = self.s.get(selector(self.run, agent, first), timeout=QUERY_TIMEOUT_S,
-                                         consolidation=zenoh.ConsolidationMode.NONE)
+        self.pending.add(agent)
         self.not_before[agent] = now + RETRY_S
         self.queries += 1
+        self.fetch(agent, first)
 
-    def poll(self) -> list[tuple[int, bytes]]:
-        """Replies that have arrived, as ``(agent, payload)``; finished queries are dropped."""
-        out = []
-        for agent, handler in list(self.pending.items()):
-            while True:
-                try:
-                    reply = handler.try_recv()
-                except zenoh.ZError:  # the channel is closed: every reply is in
-                    del self.pending[agent]
-                    break
-                if reply is None:
-                    break
-                if reply.ok is not None:
-                    out.append((agent, reply.ok.payload.to_bytes()))
-        return out
+    def done(self, agent: int) -> None:
+        """Every reply of the query to ``agent`` is in (or it timed out)."""
+        self.pending.discard(agent)

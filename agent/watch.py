@@ -2,38 +2,25 @@
 
 from __future__ import annotations
 
-import time
+from typing import Callable
 
-import zenoh
-
-from agent.inbound import Inbound
 from protocol import keys
 
 
-def _liveliness(sample: zenoh.Sample) -> tuple[str, bool]:
-    return str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
-
-
 class Watch:
-    """Liveliness subscribers on neighbours and the supervisor, queued on ``inbound``.
+    """What the liveliness items of the inbound queue say of neighbours and the supervisor.
 
     Parameters
     ----------
-    session : zenoh.Session
-    run : str
     neighbours : list of int
         1-based ids whose token coming back (after a router outage, a restart) is reported.
-    inbound : Inbound
-        Where the callbacks put ``alive`` and ``supervisor`` items.
+    monotonic : callable
+        The runtime's clock.
     """
 
-    def __init__(self, session: zenoh.Session, run: str, neighbours: list[int],
-                 inbound: Inbound) -> None:
+    def __init__(self, neighbours: list[int], monotonic: Callable[[], float]) -> None:
         self.neighbours = set(neighbours)
-        self.agents = session.liveliness().declare_subscriber(
-            keys.all_agents(run, "alive"), inbound.handler("alive", convert=_liveliness), history=True)
-        self.sup = session.liveliness().declare_subscriber(
-            keys.supervisor_alive(run), inbound.handler("supervisor", convert=_liveliness), history=True)
+        self.monotonic = monotonic
         self.seen: set[int] = set()
         self.sup_gone_at: float | None = None
         self.outages = 0
@@ -51,13 +38,10 @@ class Watch:
         if put:
             self.sup_gone_at = None
         elif self.sup_gone_at is None:
-            self.sup_gone_at = time.monotonic()
+            self.sup_gone_at = self.monotonic()
             self.outages += 1
 
     def supervisor_deadline(self, grace: float) -> float | None:
         """Monotonic time at which the supervisor has been gone ``grace`` s (None: it is here)."""
         return None if self.sup_gone_at is None else self.sup_gone_at + grace
 
-    def undeclare(self) -> None:
-        self.agents.undeclare()
-        self.sup.undeclare()

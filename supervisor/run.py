@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import queue
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -25,7 +26,10 @@ from supervisor.launcher import Launcher
 from supervisor.recorder import Recorder
 from supervisor.secrets import Secrets
 
-POLL_S = 0.002
+# longest a wait blocks without a message: timers (DELETE judgement, router, dead agents)
+TICK_S = 0.05
+# a liveliness DELETE is judged this long after it came, with the router's state of then
+SETTLE_S = 0.25
 # while waiting for external agents, a line on who joined and who is missing this often
 WHO_EVERY_S = 5.0
 
@@ -67,6 +71,7 @@ class Progress:
     ending_detail: str | None = None
     stopping: bool = False
     left: set[int] = field(default_factory=set)
+    gone: dict[int, float] = field(default_factory=dict)
     t0: float | None = None
     clocks: dict[int, dict] = field(default_factory=dict)
     refused: str | None = None
@@ -90,10 +95,18 @@ class Supervisor:
         theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
         self.inbox = Inbox(Expect(self.run, None, n, theta, N, sc.run.steps, time.time))
         self.hash = fingerprint(sc)
-        self.live = session.liveliness().declare_subscriber(keys.all_agents(self.run, "alive"),
-                                                            history=True)
-        self.sub_status = session.declare_subscriber(keys.all_agents(self.run, "status"))
-        self.sub_event = session.declare_subscriber(keys.all_agents(self.run, "event"))
+        # every callback only queues; the main thread blocks on the queue (no polling)
+        self.q: queue.SimpleQueue[tuple[str, str, object]] = queue.SimpleQueue()
+        put = self.q.put
+        self.live = session.liveliness().declare_subscriber(
+            keys.all_agents(self.run, "alive"),
+            lambda s: put(("live", str(s.key_expr), s.kind == zenoh.SampleKind.PUT)), history=True)
+        self.sub_status = session.declare_subscriber(
+            keys.all_agents(self.run, "status"),
+            lambda s: put(("status", str(s.key_expr), s.payload.to_bytes())))
+        self.sub_event = session.declare_subscriber(
+            keys.all_agents(self.run, "event"),
+            lambda s: put(("event", str(s.key_expr), s.payload.to_bytes())))
         self.pub_control = session.declare_publisher(
             keys.control_key(self.run), congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE)
@@ -223,7 +236,7 @@ class Supervisor:
             if time.monotonic() > deadline:
                 raise NotStarted("join_timeout", f"timed out after {self.opts.join_timeout:g} s "
                                  f"waiting for {what} ({self._who()})")
-            time.sleep(POLL_S)
+            self._pause()
 
     def _who(self) -> str:
         everyone = set(range(1, self.sc.N + 1))
@@ -241,7 +254,7 @@ class Supervisor:
                     self.router.poll()
                     if self.restarter:
                         self.restarter.poll()
-                    next_watch += 0.02
+                    next_watch = time.monotonic() + TICK_S
                 expected = set(range(1, self.sc.N + 1)) - set(self.p.lost)
                 pending = self.restarter.pending() if self.restarter else None
                 if expected <= set(self.p.summaries) and pending is None:
@@ -252,7 +265,7 @@ class Supervisor:
                 if time.monotonic() >= next_line:
                     self.rec.dashboard(dash.refresh())
                     next_line += 1.0
-                time.sleep(POLL_S)
+                self._pause()
             self.rec.dashboard(dash.refresh())
 
     def _stop(self) -> None:
@@ -268,7 +281,7 @@ class Supervisor:
                 if alive <= set(self.p.summaries) and not any(
                         p.alive() for p in self.launcher.procs.values()):
                     break
-                time.sleep(POLL_S)
+                self._pause()
         finally:
             how = self.launcher.shutdown(self.opts.grace)
             for a, end_how in sorted(how.items()):
@@ -282,50 +295,85 @@ class Supervisor:
     def _control(self, body: Handshake | Start | Stop) -> None:
         self.pub_control.put(encode(Control(self.run, body)))
 
-    def _drain(self) -> None:
-        # statuses first: a summary sent just before a token went is seen before its DELETE
-        while (sample := self.sub_status.try_recv()) is not None:
-            self._on_status(sample)
-        while (sample := self.live.try_recv()) is not None:
-            parsed = keys.parse_agent_key(str(sample.key_expr))
-            if parsed is None:
-                continue
-            agent = parsed[1]
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.p.joined.add(agent)
-                self.p.away.discard(agent)
-                if self.restarter:
-                    self.restarter.on_back(agent)
-                self.view.alive.add(agent)
-                self.p.lost.pop(agent, None)
-            else:
-                self.view.alive.discard(agent)
-                if agent in self.p.summaries:
-                    continue
-                if self.p.stopping:
-                    self.p.left.add(agent)  # judged once the stop is over: summary or lost
-                    continue
-                if self.router.cut_off():
-                    self.p.away.add(agent)  # not lost: cut off with us, expected back
-                    continue
-                self.p.lost[agent] = time.time()
-                self.rec.log(f"AGENT LOST: agent {agent} liveliness gone at sim t = "
-                             f"{self._sim_now():.2f} s")
-        while (sample := self.sub_event.try_recv()) is not None:
-            parsed = keys.parse_agent_key(str(sample.key_expr))
-            ev = self.inbox.event(parsed[1], sample.payload.to_bytes()) if parsed else None
-            if ev is not None:
-                if ev.step > 0:
-                    self.p.events_seen.setdefault(ev.agent, []).append(ev.step)
-                if self.restarter:
-                    self.restarter.on_record(ev.agent)
-                self.rec.jsonl("events.jsonl", {"agent": ev.agent, "seq": ev.seq, "step": ev.step,
-                                                "t": ev.step * self.sc.run.h, "x": ev.x,
-                                                "wall": time.time()})
+    def _pause(self) -> None:
+        """Block until a message arrives or :data:`TICK_S` passes, then take what came."""
+        try:
+            self._take(*self.q.get(timeout=TICK_S))
+        except queue.Empty:
+            pass
+        self._drain()
 
-    def _on_status(self, sample: zenoh.Sample) -> None:
-        parsed = keys.parse_agent_key(str(sample.key_expr))
-        msg = self.inbox.other(parsed[1] if parsed else None, sample.payload.to_bytes(), Status)
+    def _drain(self) -> None:
+        """Take every message that has arrived, in arrival order; judge the DELETEs due."""
+        while True:
+            try:
+                self._take(*self.q.get_nowait())
+            except queue.Empty:
+                break
+        self._judge_gone()
+
+    def _take(self, tag: str, key: str, data) -> None:
+        parsed = keys.parse_agent_key(key)
+        if parsed is None:
+            return
+        if tag == "status":
+            self._on_status(parsed[1], data)
+        elif tag == "live":
+            self._on_live(parsed[1], data)
+        else:
+            self._on_event(parsed[1], data)
+
+    def _on_live(self, agent: int, put: bool) -> None:
+        if put:
+            self.p.joined.add(agent)
+            self.p.away.discard(agent)
+            if self.restarter:
+                self.restarter.on_back(agent)
+            self.view.alive.add(agent)
+            self.p.lost.pop(agent, None)
+            self.p.gone.pop(agent, None)
+            return
+        self.view.alive.discard(agent)
+        if agent in self.p.summaries:
+            return
+        if self.p.stopping:
+            self.p.left.add(agent)  # judged once the stop is over: summary or lost
+            return
+        self.p.gone.setdefault(agent, time.monotonic())
+
+    def _on_event(self, agent: int, data: bytes) -> None:
+        ev = self.inbox.event(agent, data)
+        if ev is None:
+            return
+        if ev.step > 0:
+            self.p.events_seen.setdefault(ev.agent, []).append(ev.step)
+        if self.restarter:
+            self.restarter.on_record(ev.agent)
+        self.rec.jsonl("events.jsonl", {"agent": ev.agent, "seq": ev.seq, "step": ev.step,
+                                        "t": ev.step * self.sc.run.h, "x": ev.x, "wall": time.time()})
+
+    def _judge_gone(self) -> None:
+        """A DELETE is judged :data:`SETTLE_S` after it came, together with what the router
+        did meanwhile: the order in which the two were noticed decides nothing."""
+        now = time.monotonic()
+        for agent, since in sorted(self.p.gone.items()):
+            if now - since < SETTLE_S:
+                continue
+            del self.p.gone[agent]
+            if agent in self.p.summaries:
+                continue
+            if self.p.stopping:
+                self.p.left.add(agent)  # judged once the stop is over: summary or lost
+                continue
+            if self.router.cut_off():
+                self.p.away.add(agent)  # not lost: cut off with us, expected back
+                continue
+            self.p.lost[agent] = time.time()
+            self.rec.log(f"AGENT LOST: agent {agent} liveliness gone at sim t = "
+                         f"{self._sim_at(time.time() - (now - since)):.2f} s")
+
+    def _on_status(self, agent: int, data: bytes) -> None:
+        msg = self.inbox.other(agent, data, Status)
         if msg is None:
             return
         body, data = msg.body, data_of(msg.body)
@@ -341,9 +389,6 @@ class Supervisor:
                          echo=False)
         else:
             self.inbox.count("kind")  # a clock reply belongs on the clock queryable only
-
-    def _sim_now(self) -> float:
-        return self._sim_at(time.time())
 
     def _sim_at(self, wall: float) -> float:
         return 0.0 if self.p.t0 is None else (wall - self.p.t0) * self.opts.scale

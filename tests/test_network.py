@@ -99,6 +99,7 @@ def test_kill_9_of_one_agent_is_logged_within_a_second(tmp_path):
         wait_for(lambda: any("AGENT LOST: agent 6" in x for x in lines(out / "log.txt")), LIMITS.event,
                  "the supervisor's lost-agent line", poll=0.005)
         noticed = time.monotonic() - killed
+        print(f"\nkill -9 of agent 6: AGENT LOST logged {noticed:.3f} s after the kill")
         assert noticed < 1.0, noticed
         proc.wait(timeout=LIMITS.run)
         assert proc.returncode == 4  # reached T with an agent lost
