@@ -33,13 +33,13 @@ def _hostile(run: str) -> dict[str, bytes]:
     }
 
 
-def _during_run(tmp_path, run: str, send) -> dict:
+def _during_run(tmp_path, run: str, send, scale: str = "4") -> dict:
     """Start a run of the paper's example, call ``send(session)`` once its real-time phase has
     begun (the first telemetry sample), expect exit 0 and return its summary.json."""
     port = free_port()
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
-                             "--scale", "4", "--out", str(out), "--run-id", run,
+                             "--scale", scale, "--out", str(out), "--run-id", run,
                              "-l", f"tcp/127.0.0.1:{port}"], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -103,7 +103,8 @@ def test_ill_typed_status_and_control_data_rejected_by_reason_run_unharmed(tmp_p
         for i, payloads in status.items():
             _put_all(session, keys.agent_key(run, i, "status"), payloads)
 
-    s = _during_run(tmp_path, run, send)
+    # scale 1 (10 ms steps): the flood costs this 2-core host CPU, not the agents their deadlines
+    s = _during_run(tmp_path, run, send, scale="1")
     sent_status = sum(map(len, status.values()))
     print(f"\nhostile data: {len(control)} control messages (every agent), {sent_status} status "
           f"messages; rejected at the supervisor {s['rejected_at_supervisor']}, at agent 1 "
