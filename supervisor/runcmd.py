@@ -50,9 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--router-timeout", type=number(above=0), default=ROUTER_TIMEOUT_S,
                    metavar="SECONDS", help="with -e: give up when no router answered this long "
                    f"(default {ROUTER_TIMEOUT_S:g})")
-    p.add_argument("--join-timeout", type=number(above=0), default=60.0, metavar="SECONDS",
+    p.add_argument("--join-timeout", type=number(above=0), metavar="SECONDS",
                    help="give up when the agents have not all joined and become ready this long "
-                   "(default 60)")
+                   "(default 60, or 1 s per agent beyond 60 agents)")
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of an unexpected error (always in log.txt)")
     p.add_argument("--clock-tolerance", type=number(minimum=0), metavar="SECONDS",
@@ -108,7 +108,7 @@ def main(args: argparse.Namespace) -> int:
                       endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
                       secrets=creds, supervisor_grace=args.supervisor_grace,
                       client=mode == "client", restart=args.restart,
-                      join_timeout=args.join_timeout)
+                      join_timeout=args.join_timeout or max(60.0, float(sc.N)))
     zenoh.init_log_from_env_or("error")
     with open_session(conf, args.connect, lambda line: print(f"etcnet run: {line}", flush=True)) as session:
         if args.connect:
