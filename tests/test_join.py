@@ -102,3 +102,16 @@ def test_a_stop_ends_agents_at_once_whatever_the_step_length(tmp_path):
     assert stopped_in < 1.0
     assert sup.returncode == 143, err  # the exit itself waits for the report (timed elsewhere)
     assert summary["agent_status"] == ["stopped"] * 6 and summary["steps_done"] == [0] * 6
+
+
+def test_an_agent_started_by_hand_says_it_waits_for_its_router(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"  # nobody listens
+    agent = subprocess.Popen([sys.executable, "-m", "agent", str(PAPER), "--id", "1", "--run", "w1",
+                              "-e", endpoint], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        line = agent.stdout.readline()  # the first line comes after 5 s of waiting
+        assert agent.poll() is None  # still waiting, as documented for agents started by hand
+    finally:
+        agent.terminate()
+        agent.wait(timeout=LIMITS.event)
+    assert line.strip() == f"etcnet agent 1: waiting for the router at {endpoint}: 5 s", line
