@@ -7,11 +7,13 @@ WORKDIR /etcnet
 # dependencies first, in a layer of their own: a change of the sources does not reinstall them
 # (the install is editable, so the sources copied below are what runs)
 COPY pyproject.toml ./
-RUN mkdir protocol agent supervisor \
- && touch README.md protocol/__init__.py agent/__init__.py supervisor/__init__.py \
+# (empty packages, named from pyproject.toml itself so that the list is written once)
+RUN touch README.md && python -c "import os, tomllib; [os.makedirs(p) or open(p + '/__init__.py', 'w') \
+    for p in tomllib.load(open('pyproject.toml', 'rb'))['tool']['setuptools']['packages']]" \
  && python -m venv /venv && /venv/bin/pip install --no-cache-dir -q -e .
 COPY README.md ./
 COPY protocol ./protocol
+COPY transport ./transport
 COPY agent ./agent
 COPY supervisor ./supervisor
 COPY scenarios ./scenarios

@@ -4,6 +4,19 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+
+class Clock(Protocol):
+    """Wall-clock and monotonic time, injected into the runtime (``agent.memory.FakeClock``
+    in unit tests)."""
+
+    def time(self) -> float: ...
+
+    def monotonic(self) -> float: ...
+
+
+SYSTEM: Clock = time  # the module has both functions
 
 
 @dataclass
@@ -20,22 +33,31 @@ class RealTimeClock:
     overruns: int = 0
     max_lag: float = 0.0
     overrun_steps: list[int] = field(default_factory=list)
+    wall: Callable[[], float] = time.time
 
     @property
     def step_wall(self) -> float:
         return self.h / self.scale
 
     def now(self) -> float:
-        return time.time() + self.offset
+        return self.wall() + self.offset
 
     def deadline(self, step: int) -> float:
         return self.t0 + step * self.step_wall
 
+    def ahead(self, step: int) -> float:
+        """Wall seconds until the deadline of ``step`` (negative once it has passed)."""
+        return self.deadline(step) - self.now()
+
     def wait(self, step: int) -> float:
         """Sleep until the deadline of ``step``; return how late we woke (seconds)."""
-        ahead = self.deadline(step) - self.now()
+        ahead = self.ahead(step)
         if ahead > 0:
             time.sleep(ahead)
+        return self.mark(step)
+
+    def mark(self, step: int) -> float:
+        """The boundary of ``step`` is handled now: count an overrun; return the lag (s)."""
         lag = self.now() - self.deadline(step)
         if lag > self.step_wall:
             self.overruns += 1

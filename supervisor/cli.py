@@ -13,7 +13,7 @@ from typing import Sequence
 from protocol.design import check, format_report
 from supervisor.scenarios import PAPER, scenario_from_args
 from protocol.errors import EtcnetError, TheoryError
-from protocol.flags import add_zenoh_flags
+from protocol.flags import OneLineParser, add_zenoh_flags, integer, number
 from protocol.scenario import INITS, RULES, load
 
 LONG_SIMULATION = 50_000  # agent-steps beyond which simulate draws a progress bar
@@ -96,7 +96,7 @@ def cmd_delay_proxy(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="etcnet", description=__doc__)
+    p = OneLineParser(prog="etcnet", description=__doc__)
     sub = p.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("check", help="check a scenario against Assumption 1 and Theorem 1")
     c.add_argument("scenario")
@@ -128,7 +128,7 @@ def parser() -> argparse.ArgumentParser:
     add_zenoh_flags(ro, mode=False)
     ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
                     "credentials in DIR (made if missing, with --agents) and apply the ACL")
-    ro.add_argument("--agents", type=int, metavar="N", help="agents to make credentials for")
+    ro.add_argument("--agents", type=integer(1), metavar="N", help="agents to make credentials for")
     ro.add_argument("--exit-after-run", metavar="RUN", help="exit 0 once the supervisor of run "
                     "RUN has come and gone (a router that serves one run, as in docker-compose.yml)")
     rp = sub.add_parser("replay", help="re-render a run folder or its run.mcap: dashboard, "
@@ -136,7 +136,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("run", help="a run folder, or its run.mcap")
     rp.add_argument("--out", help="folder for the re-rendered run (default RUN/replay)")
     rp.add_argument("--overwrite", action="store_true", help="replace an earlier replay in --out")
-    rp.add_argument("--speed", type=float, default=0.0, metavar="S",
+    rp.add_argument("--speed", type=number(minimum=0), default=0.0, metavar="S",
                     help="sim seconds per wall second for the dashboard (default 0: no waiting)")
     from supervisor.foxglove_live import add_foxglove_flag
 
@@ -148,7 +148,7 @@ def parser() -> argparse.ArgumentParser:
     wa.add_argument("--init", choices=INITS)
     wa.add_argument("--credentials", metavar="FILE",
                     help="'user:password' file for a --secure run, e.g. secrets/supervisor.cred")
-    wa.add_argument("--for", dest="seconds", type=float, metavar="SECONDS",
+    wa.add_argument("--for", dest="seconds", type=number(above=0), metavar="SECONDS",
                     help="stop after this long (default: when the run ends)")
     add_foxglove_flag(wa)
     add_zenoh_flags(wa, mode=False)
@@ -181,6 +181,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except (EtcnetError, ValueError) as exc:
         print(f"etcnet: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"etcnet: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -13,6 +13,7 @@ from protocol import keys
 from protocol.netconfig import tls
 from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import make_config
+from transport.session import open_session
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
@@ -39,7 +40,7 @@ def main(args: argparse.Namespace) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
     zenoh.init_log_from_env_or("error")
-    with zenoh.open(conf) as session:
+    with open_session(conf, [], print) as session:
         token = session.liveliness().declare_token(keys.router_alive())
         watch = None if args.exit_after_run is None else _exit_after(session, args.exit_after_run, done)
         peers = f"; connected to {', '.join(args.connect)}" if args.connect else ""
@@ -48,6 +49,7 @@ def main(args: argparse.Namespace) -> int:
         if watch is not None:
             watch.undeclare()
         token.undeclare()
+    print("etcnet router: stopped", flush=True)
     return 0
 
 

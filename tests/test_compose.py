@@ -109,3 +109,13 @@ def test_dockerfile_takes_its_base_and_runs_as_a_user():
 
 def _endpoints(cmd: list[str]) -> list[str]:
     return [cmd[k + 1] for k, v in enumerate(cmd) if v in ("-e", "--connect")]
+
+
+def test_the_image_holds_every_package_of_the_project():
+    # a package missing from the image installs (the layer makes empty ones) but fails at run time
+    import tomllib
+
+    packages = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    text = (REPO / "Dockerfile").read_text()
+    missing = [p for p in packages if f"COPY {p} ./{p}" not in text]
+    assert not missing, f"Dockerfile copies no {missing}"

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.conftest import REPO, SCENARIOS, agent_pids, assert_gone, lines, wait_for
+from tests.conftest import LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, lines, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -28,19 +28,21 @@ def _gone(pids) -> bool:
     return True
 
 
-def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path, capsys):
-    out, grace = tmp_path / "run", 2.0
+def test_sigkill_of_the_supervisor_stops_every_agent_it_launched_at_once(tmp_path, capsys):
+    """The kernel tells a launched agent its parent died (PR_SET_PDEATHSIG): it stops at once,
+    not after the liveliness grace, which is for a supervisor cut off by the network."""
+    out, grace = tmp_path / "run", 5.0
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
                             "--scale", "1", "--out", str(out), "--supervisor-grace", str(grace)],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        wait_for(_telemetry_past(out, 100), 60, "telemetry past step 100")
+        wait_for(_telemetry_past(out, 100), LIMITS.start, "telemetry past step 100")
         pids = list(agent_pids(out).values())
         assert len(pids) == 6
         sup.send_signal(signal.SIGKILL)
         killed = time.monotonic()
         sup.wait(timeout=10)
-        wait_for(lambda: _gone(pids), grace + 2.0, f"every agent gone within {grace + 2:g} s")
+        wait_for(lambda: _gone(pids), LIMITS.event, "every agent gone")
         took = time.monotonic() - killed
     finally:
         sup.kill()
@@ -49,9 +51,9 @@ def test_sigkill_of_the_supervisor_stops_every_agent_within_the_grace(tmp_path, 
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-    assert grace <= took + 0.2, f"agents stopped after {took:.2f} s, before the grace"
     with capsys.disabled():
         print(f"\nsupervisor SIGKILL: every agent gone after {took:.2f} s (grace {grace:g} s)")
+    assert took < grace, f"agents stopped after {took:.2f} s, as late as the grace"
     logs = "".join(p.read_text() for p in (out / "agents").glob("*.log"))
     assert len(list((out / "agents").glob("*.log"))) == 6
     assert "Traceback" not in logs, logs[-2000:]
@@ -76,10 +78,10 @@ def test_router_killed_and_restarted_every_gap_refetched(tmp_path, capsys):
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
         # the paper's example fires most of its events between t = 12 s and t = 19 s
-        wait_for(_telemetry_past(out, 1250), 60, "telemetry past step 1250")
+        wait_for(_telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         routers[0].send_signal(signal.SIGKILL)
         routers[0].wait(timeout=10)
-        wait_for(lambda: "ROUTER LOST" in (out / "log.txt").read_text(), 5, "the outage in the log")
+        wait_for(lambda: "ROUTER LOST" in (out / "log.txt").read_text(), LIMITS.event, "the outage in the log")
         time.sleep(0.5)  # the outage itself: records published now are lost
         routers.append(_router(port))
         assert sup.wait(timeout=90) == 0
@@ -94,6 +96,10 @@ def test_router_killed_and_restarted_every_gap_refetched(tmp_path, capsys):
     assert s["consensus_error_final"] < 1e-2
     report = (out / "report.md").read_text()
     assert "Router outage" in report and f"sequence gaps seen by receivers {sum(s['gaps'])}" in report
+    for i in range(1, 7):  # each agent says so on its own output, as a hand-started one would
+        said = (out / "agents" / f"agent-{i}.log").read_text()
+        lost = said.find("router lost")
+        assert lost >= 0 and "router here" in said[lost:], f"agent {i}: {said[-600:]}"
     with capsys.disabled():
         print(f"\nrouter outage {s['router_outages'][0]['seconds']:.2f} s: gaps {sum(s['gaps'])}, "
               f"refetched {sum(s['refetched'])}, late {sum(s['late_records'])}, final consensus error "
@@ -106,7 +112,7 @@ def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path, capsy
                             "--scale", "1", "--out", str(out), "--restart"],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        wait_for(_telemetry_past(out, 1250), 60, "telemetry past step 1250")
+        wait_for(_telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         victim = agent_pids(out)[5]
         os.kill(victim, signal.SIGKILL)
         wait_for(lambda: "agent 5 back" in (out / "log.txt").read_text(), 2.0,

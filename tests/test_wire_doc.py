@@ -37,8 +37,6 @@ BODY_KEYS = {
                 "overrun_steps", "pub_wall", "recv_wall", "scale"},
     "handshake": {"hash"}, "start": {"t0", "scale"}, "stop": {"reason"},
 }
-# main before the typed bodies (branch i9) sent these without the hash and reason
-OLDER = {"ready": {"hash"}, "handshake": {"hash"}, "stop": {"reason"}}
 COUNT_MAX = 2**63 - 1
 
 
@@ -113,7 +111,7 @@ class Listener:
         if kind not in kinds or not isinstance(data, dict):
             raise Bad(f"kind {kind!r}")
         want = BODY_KEYS[kind]
-        if set(data) not in (want, want - OLDER.get(kind, want)):
+        if set(data) != want:
             raise Bad(f"{kind}: keys {sorted(data)}")
         getattr(self, "body_" + kind, lambda d: None)(data)
 
