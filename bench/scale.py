@@ -88,8 +88,10 @@ def real_run(text: str, N: int, scale: float, T: float, tmp: Path) -> dict:
     summary = out / "summary.json"
     if summary.exists():
         s = json.loads(summary.read_text())
-        r.update(overruns=sum(s["overruns"]), late=sum(s["late_records"]),
-                 max_lag_ms=1e3 * max(s["max_lag_s"]), equal=s.get("events_equal_reference"),
+        total = lambda key: sum(v or 0 for v in s[key])  # noqa: E731  (None: no summary)
+        r.update(overruns=total("overruns"), late=total("late_records"),
+                 max_lag_ms=1e3 * max(v or 0 for v in s["max_lag_s"]),
+                 equal=s.get("events_equal_reference"),
                  lost=len(s["agents_lost"]), agent_steps=N * round(T / H))
     return r
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import zenoh
 
 from protocol import keys
+from protocol.bodies import data_of
 from protocol.messages import Expect, Inbox, Status
 from protocol.model import PREDICTOR_RULES
 from protocol.netconfig import client_credentials, tls
@@ -33,9 +34,11 @@ POLL_S = 0.01
 class Watcher:
     """What one read-only session sees of run ``run``."""
 
-    def __init__(self, session: zenoh.Session, run: str, view: View, n: int, theta: int) -> None:
+    def __init__(self, session: zenoh.Session, run: str, view: View, n: int, theta: int,
+                 steps: int) -> None:
         self.view = view
-        self.inbox = Inbox(Expect(run, None, n, theta, view.N))
+        # the same checks as the run's own supervisor: shapes, step count, our clock
+        self.inbox = Inbox(Expect(run, None, n, theta, view.N, steps, time.time))
         self.subs = [session.liveliness().declare_subscriber(keys.all_agents(run, "alive"),
                                                              history=True),
                      session.liveliness().declare_subscriber(keys.supervisor_alive(run),
@@ -62,8 +65,9 @@ class Watcher:
             parsed = keys.parse_agent_key(str(sample.key_expr))
             msg = self.inbox.other(parsed[1] if parsed else None, sample.payload.to_bytes(), Status)
             if msg is not None and msg.kind == "telemetry":
-                self.view.update(msg.agent, msg.data)
-                self._tap("telemetry.jsonl", {"agent": msg.agent, **msg.data, "wall": time.time()})
+                data = data_of(msg.body)
+                self.view.update(msg.agent, data)
+                self._tap("telemetry.jsonl", {"agent": msg.agent, **data, "wall": time.time()})
             elif msg is not None and msg.kind == "summary":
                 self.summaries.add(msg.agent)
         while (sample := events.try_recv()) is not None:
@@ -99,7 +103,7 @@ def main(args: argparse.Namespace) -> int:
     theta = (sc.N - 1) * sc.n if sc.trigger.rule in PREDICTOR_RULES else 0
     end = None if args.seconds is None else time.monotonic() + args.seconds
     with zenoh.open(conf) as session:
-        w = Watcher(session, args.run_id, view, sc.n, theta)
+        w = Watcher(session, args.run_id, view, sc.n, theta, sc.run.steps)
         try:
             if args.foxglove is not None:
                 w.live = LiveServer(view, args.foxglove)
