@@ -6,6 +6,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
+from protocol.bodies import MAX_OVERRUN_STEPS
+
 
 class Clock(Protocol):
     """Wall-clock and monotonic time, injected into the runtime (``agent.memory.FakeClock``
@@ -49,19 +51,12 @@ class RealTimeClock:
         """Wall seconds until the deadline of ``step`` (negative once it has passed)."""
         return self.deadline(step) - self.now()
 
-    def wait(self, step: int) -> float:
-        """Sleep until the deadline of ``step``; return how late we woke (seconds)."""
-        ahead = self.ahead(step)
-        if ahead > 0:
-            time.sleep(ahead)
-        return self.mark(step)
-
     def mark(self, step: int) -> float:
         """The boundary of ``step`` is handled now: count an overrun; return the lag (s)."""
         lag = self.now() - self.deadline(step)
         if lag > self.step_wall:
             self.overruns += 1
-            if len(self.overrun_steps) < 50:
+            if len(self.overrun_steps) < MAX_OVERRUN_STEPS:
                 self.overrun_steps.append(step)
         self.max_lag = max(self.max_lag, lag)
         return lag

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -23,6 +24,15 @@ from pathlib import Path
 from protocol.generate import random_scenario_text
 
 REPO = Path(__file__).resolve().parents[1]
+# CPU from /proc, for every bench that reads it
+TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int, thread: bool = False) -> float:
+    """utime + stime of the process (or of its main thread only)."""
+    path = f"/proc/{pid}/task/{pid}/stat" if thread else f"/proc/{pid}/stat"
+    fields = Path(path).read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS
 
 
 def random_scenario(N: int, T: float, seed: int = 1) -> str:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import subprocess
 import sys
@@ -27,22 +26,21 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from bench.realtime import paper, random_scenario  # noqa: E402
+from bench.realtime import cpu_seconds, paper, random_scenario  # noqa: E402
+from supervisor.session import free_port  # noqa: E402
 
-TICK = os.sysconf("SC_CLK_TCK")
 H = 0.01
 
 
-def cpu_seconds(pids: list[int]) -> float:
-    """utime + stime of the live processes among ``pids`` (threads included)."""
-    total = 0
+def cpu_of(pids: list[int]) -> float:
+    """CPU seconds of the live processes among ``pids`` (threads included)."""
+    total = 0.0
     for pid in pids:
         try:
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += cpu_seconds(pid)
         except (FileNotFoundError, ProcessLookupError):
             continue
-        total += int(fields[11]) + int(fields[12])
-    return total / TICK
+    return total
 
 
 def wait_until(instant: float) -> None:
@@ -78,9 +76,9 @@ def real_run(text: str, N: int, scale: float, T: float, tmp: Path) -> dict:
     wall = T / scale
     a, b = window(t0, wall)
     wait_until(a)
-    agents0, sup0 = cpu_seconds(list(pids.values())), cpu_seconds([sup.pid])
+    agents0, sup0 = cpu_of(list(pids.values())), cpu_of([sup.pid])
     wait_until(b)
-    agents1, sup1 = cpu_seconds(list(pids.values())), cpu_seconds([sup.pid])
+    agents1, sup1 = cpu_of(list(pids.values())), cpu_of([sup.pid])
     code = sup.wait(timeout=wall + 120)
     steps = N * (b - a) * scale / H
     r = {"launch_to_start": t0 - launch, "agent_us": 1e6 * (agents1 - agents0) / steps,
@@ -97,7 +95,7 @@ def real_run(text: str, N: int, scale: float, T: float, tmp: Path) -> dict:
 
 
 def floor_run(N: int, scale: float, T: float) -> dict:
-    port = 17000 + os.getpid() % 20000
+    port = free_port()
     router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", f"tcp/127.0.0.1:{port}"],
                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
     try:
@@ -110,9 +108,9 @@ def floor_run(N: int, scale: float, T: float) -> dict:
                                   stdout=subprocess.PIPE, text=True) for i in range(1, N + 1)]
         a, b = window(t0, wall)
         wait_until(a)
-        c0, r0 = cpu_seconds([p.pid for p in procs]), cpu_seconds([router.pid])
+        c0, r0 = cpu_of([p.pid for p in procs]), cpu_of([router.pid])
         wait_until(b)
-        c1, r1 = cpu_seconds([p.pid for p in procs]), cpu_seconds([router.pid])
+        c1, r1 = cpu_of([p.pid for p in procs]), cpu_of([router.pid])
         results = [json.loads(p.communicate(timeout=wall + 60)[0]) for p in procs]
     finally:
         router.terminate()

@@ -11,7 +11,6 @@ is visible). Target (issue 9): at most 0.2 % of a core each.
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -23,19 +22,11 @@ import zenoh
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bench.realtime import random_scenario  # noqa: E402
+from bench.realtime import TICKS, cpu_seconds, random_scenario  # noqa: E402
 from protocol import keys  # noqa: E402
 from supervisor.session import free_port, make_config  # noqa: E402
 from transport.liveliness import live_tokens  # noqa: E402
 
-TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def cpu_seconds(pid: int, thread: bool = False) -> float:
-    """utime + stime of the process (or of its main thread only)."""
-    path = f"/proc/{pid}/task/{pid}/stat" if thread else f"/proc/{pid}/stat"
-    fields = Path(path).read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / TICKS
 
 
 def main() -> None:

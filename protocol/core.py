@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol.matrices import block_of
+from protocol.matrices import block_of, others
 from protocol.model import Model
 from protocol.network import Track
 
@@ -20,7 +20,7 @@ DEFAULT_HISTORY = 1024
 # disturbance samples drawn at once: the same stream as one draw per step, fewer calls
 NOISE_BATCH = 256
 # rebuilt from the scenario on restore, not checkpointed
-_REBUILT = ("model", "net", "weights", "in_nb", "in_blocks", "other_blocks")
+_REBUILT = ("model", "net", "weights", "in_nb", "in_blocks", "other_blocks", "others")
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,6 +101,7 @@ class AgentCore:
         # predictor-rebase: the additive reset each own event added to thetahat_i, by step
         self.rebases: dict[int, np.ndarray] = {}
         self.in_blocks = [(j, block_of(self.k, j) * self.n) for j in self.in_nb]
+        self.others = others(model.N, self.k)  # every agent but i, in index order
         self.other_blocks = [block_of(self.k, p) * self.n for p in range(model.N)
                              if p != self.k and p not in self.weights]
         self.own: Track | None = None
@@ -309,7 +310,7 @@ class AgentCore:
         # are applied after i's own event at t)
         Ym = Y.reshape(self.model.N, self.n)
         if t in self.rebases:
-            Ym[[p for p in range(self.model.N) if p != self.k]] -= \
+            Ym[self.others] -= \
                 self.rebases[t].reshape(-1, self.n)
         for j, xj in sorted(self.resets.get(t, {}).items()):
             Ym[j] = Ym[self.k] - (self.hist_x[t % self.H] - xj)
@@ -327,7 +328,7 @@ class AgentCore:
             steps = sorted(set(steps) | {t0} | {t for t in self.snaps if t > t0})
         for t in steps:
             Y = self.net.advance(Y, t - t0)
-            self.snaps[t] = Y.copy()
+            self.snaps[t] = Y  # kept as it was before the touch; the touch works on a copy
             Y = Y.copy()
             self._touch(t, Y)
             t0 = t

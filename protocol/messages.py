@@ -103,13 +103,16 @@ class Control:
 MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control)}
 # a status or control message is an envelope; its kind says which body the data is
 BODIES = {Status: STATUS_BODIES, Control: CONTROL_BODIES}
-STATUS_KINDS = tuple(STATUS_BODIES)
 CONTROL_KINDS = tuple(CONTROL_BODIES)
 
 
 def _wire_fields(cls: type) -> set[str]:
     names = {f.name for f in fields(cls)}
     return names - {"body"} | {"kind", "data"} if cls in BODIES else names
+
+
+# the field names on the wire, per message type (decode checks them for every message)
+WIRE_FIELDS = {cls: _wire_fields(cls) for cls in MESSAGES.values()}
 
 
 def encode(msg: Event | Relay | Status | Control) -> bytes:
@@ -146,7 +149,7 @@ def decode(payload: bytes, expect: Expect, want: type | None = None) -> Any:
     cls = MESSAGES.get(kind) if isinstance(kind, str) else None
     if cls is None or (want is not None and cls is not want):
         raise RejectError("type", f"found {body.get('type')!r}")
-    names = _wire_fields(cls)
+    names = WIRE_FIELDS[cls]
     if set(body) - {"v", "type"} != names:
         raise RejectError("fields", f"expected {sorted(names)}, found "
                           f"{sorted(map(str, set(body) - {'v', 'type'}))[:12]}")

@@ -60,7 +60,7 @@ class Model:
         # spectral norm so that c0, c1 keep the units of ||e_i||
         self.rebase = self.rule in REBASE_RULES
         self.error_map = self.K / np.linalg.norm(self.K, 2) if self.rebase else None
-        lap = np.diag(self.adj.sum(axis=1)) - self.adj if self.has_theta else None
+        lap = sc.graph.laplacian if self.has_theta else None
         self.net = NetworkMap(*self._pair(), lap, self.h, discrete=self.rule in ZOH_RULES,
                               steps=sc.run.steps)
 

@@ -148,7 +148,6 @@ class Track:
     """
 
     j: int
-    phase: int
     base: int
     end: int
     X: np.ndarray
@@ -157,9 +156,9 @@ class Track:
     @classmethod
     def start(cls, net: NetworkMap, j: int, step: int, X: np.ndarray, phase: int = 0) -> "Track":
         if not net.with_theta:
-            return cls(j, 0, step, step, X, None)
+            return cls(j, step, step, X, None)
         end = step + (phase - step - 1) % net.K + 1
-        return cls(j, phase, step, end, X, (net.rows(j) @ X).reshape(net.K, net.n))
+        return cls(j, step, end, X, (net.rows(j) @ X).reshape(net.K, net.n))
 
     def at(self, net: NetworkMap, s: int) -> np.ndarray:
         """``xhat_j`` at step ``s >= base``."""

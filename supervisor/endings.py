@@ -27,24 +27,20 @@ ENDINGS = {e.name: e for e in (
     Ending("lost", 4, "Reached T without every agent: agents lost or summaries missing"),
     Ending("join_timeout", 5, "Not started: the agents did not all join in time"),
     Ending("agent_died", 5, "Not started: an agent process exited before the start"),
-    Ending("unreachable", 5, "Not started: no router reached in time"),
     Ending("interrupted", 130, "Interrupted"),
 )}
-# bad input (options, scenario, files, Zenoh configuration) never reaches a run: exit 2
-USAGE_CODE = 2
 
 
 class Interrupted(BaseException):
     """SIGINT or SIGTERM during a run (a BaseException, like KeyboardInterrupt)."""
 
     def __init__(self, signum: int) -> None:
-        self.signum = signum
         self.name = signal.Signals(signum).name
         super().__init__(self.name)
 
 
 class NotStarted(Exception):
-    """The run could not start; ``ending`` is join_timeout, agent_died or unreachable."""
+    """The run could not start; ``ending`` is join_timeout or agent_died."""
 
     def __init__(self, ending: str, detail: str) -> None:
         self.ending = ending
@@ -59,12 +55,11 @@ class StartRefused(NotStarted):
 
 
 class Signals:
-    """SIGINT and SIGTERM raise :class:`Interrupted` once while armed; later ones are noted
-    and ignored, so the stop ladder and the report are never cut short."""
+    """SIGINT and SIGTERM raise :class:`Interrupted` once while armed; later ones are
+    ignored, so the stop ladder and the report are never cut short."""
 
     def __init__(self) -> None:
         self.armed = False
-        self.seen: list[str] = []
         self._old: dict[int, Any] = {}
 
     def __enter__(self) -> "Signals":
@@ -74,7 +69,6 @@ class Signals:
         return self
 
     def _handle(self, signum: int, _frame: Any) -> None:
-        self.seen.append(signal.Signals(signum).name)
         if self.armed:
             self.armed = False
             raise Interrupted(signum)

@@ -13,6 +13,7 @@ import numpy as np
 from protocol.reference import SETTLE_LEVEL, consensus_error, settle_time, simulate, summarize
 from protocol.scenario import Scenario
 from supervisor import figures
+from supervisor.dashboard import COLLAPSE_ABOVE
 from supervisor.endings import exit_code, sentence
 from supervisor.outputs import write_json
 from supervisor.recorder import Recorder
@@ -58,9 +59,9 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
         "rejected_at_supervisor": dict(sup_rejected),
         "overruns": per("overruns"), "max_lag_s": per("max_lag"),
         "agents_lost": sorted(p.lost), "steps_done": per("step"),
-        "interrupted": p.interrupted, "final_step": int(x.shape[0] - 1) if x is not None else None,
+        "interrupted": p.ending == "interrupted", "final_step": int(x.shape[0] - 1) if x is not None else None,
         "restarts": _restarts(p),
-        "refused": p.refused, "ending": p.ending, "signal": p.signal,
+        "refused": p.ending_detail if p.ending == "refused" else None, "ending": p.ending, "signal": p.signal,
         "ending_detail": p.ending_detail, "exit_code": exit_code(p.ending, p.signal),
         "agent_status": [_status(sc, p, i) for i in ids], "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
                                                  for a, b in p.outages], "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
@@ -172,7 +173,7 @@ def _fmt(v, spec: str = "") -> str:
 AGENTS_CSV = "agents.csv"
 AGENT_COLUMNS = ("agent", "events", "reference", "min inter-event (s)", "bytes sent", "late", "gaps",
                  "refetched", "overruns", "rejected", "clock offset (ms)", "status")
-COLLAPSE_ABOVE = 20  # agents; beyond, the report shows the worst and best SHOWN each
+# beyond COLLAPSE_ABOVE agents (the dashboard's), the report shows the worst and best SHOWN each
 SHOWN = 5
 
 

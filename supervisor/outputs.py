@@ -54,8 +54,14 @@ def fresh_folder(out: Path, overwrite: bool, flag: str = "--out") -> Path:
     """
     if out.exists() and not out.is_dir():
         raise EtcnetError(f"{flag} {out}: exists and is not a folder")
-    if not out.exists() or not any(out.iterdir()):
+    try:
         out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".etcnet-write-test"  # a folder we can make but not write is no better
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise EtcnetError(f"{flag} {out}: expected a writable folder ({exc.strerror})") from None
+    if not any(out.iterdir()):
         return out
     if not overwrite:
         raise EtcnetError(f"{flag} {out}: the folder already holds files (an earlier run?); "

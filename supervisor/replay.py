@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from protocol.errors import EtcnetError
@@ -18,7 +19,7 @@ from supervisor.foxglove_live import LiveServer
 from supervisor.outputs import fresh_folder
 from supervisor.recorder import Recorder
 from supervisor.recording import attachments, messages
-from supervisor.runfolder import FILES, RunFolder, load_run
+from supervisor.runfolder import FILES, SCENARIO_FILE, RunFolder, load_run
 from supervisor.topics import Message
 
 REPLAY_LOG = "replay.log"
@@ -27,8 +28,9 @@ REPLAY_LOG = "replay.log"
 def main(args: argparse.Namespace) -> int:
     src = Path(args.run)
     # read what to replay before anything is written
+    run = None
     if src.is_dir():
-        load_run(src)
+        run = load_run(src)
         files = {name: (src / name).read_bytes() for name in FILES if (src / name).exists()}
     elif src.is_file():
         files = attachments(src)
@@ -38,7 +40,8 @@ def main(args: argparse.Namespace) -> int:
     out = fresh_folder(Path(args.out) if args.out else base / "replay", args.overwrite)
     for name, data in files.items():
         (out / name).write_bytes(data)
-    run = load_run(out)
+    # a folder was read above; an MCAP's attachments are read where they were written
+    run = replace(run, path=out) if run is not None else load_run(out)
     rec = Recorder(out, log_name=REPLAY_LOG)
     live = None
     try:
@@ -93,8 +96,12 @@ def rerender(run: RunFolder, rec: Recorder) -> dict:
     from supervisor.run import Progress, RunOptions
 
     s = run.summary
-    p = Progress(summaries=run.summaries, t0=s.get("t0"), interrupted=s["interrupted"],
-                 refused=s["refused"], lost={a: 0.0 for a in s["agents_lost"]},
+    # how the run ended, as it ended (run folders from before the ending keys: complete or
+    # interrupted)
+    ending = s.get("ending", "interrupted" if s.get("interrupted") else "complete")
+    p = Progress(summaries=run.summaries, t0=s.get("t0"), ending=ending, signal=s.get("signal"),
+                 ending_detail=s.get("ending_detail") or s.get("refused"),
+                 lost={a: 0.0 for a in s["agents_lost"]},
                  clocks={int(k): v for k, v in s["clocks"].items()},
                  outages=[[o["start"], o["end"]] for o in s["router_outages"]])
     p.joined.update(run.summaries)
@@ -105,7 +112,7 @@ def rerender(run: RunFolder, rec: Recorder) -> dict:
     p.restarts = [{"agent": r["agent"], "died": 0.0, "died_sim": r["died_sim"],
                    "respawned": r["restarted_after_s"], "back": r["back_after_s"],
                    "first_record": r["first_record_after_s"]} for r in s["restarts"]]
-    opts = RunOptions(str(run.path / "scenario.toml"), run.path, s["scale"], run_id=s["run_id"])
+    opts = RunOptions(str(run.path / SCENARIO_FILE), run.path, s["scale"], run_id=s["run_id"])
     # log.txt is the run's: its stamps count from the run's recorder, not this one
     rec.wall_start = s.get("log_wall0") or rec.wall_start
     return write_outputs(run.scenario, opts, p, s["rejected_at_supervisor"], rec)

@@ -65,7 +65,6 @@ class Progress:
     summaries: dict[int, dict] = field(default_factory=dict)
     lost: dict[int, float] = field(default_factory=dict)
     events_seen: dict[int, list[int]] = field(default_factory=dict)
-    interrupted: bool = False
     ending: str = "complete"
     signal: str | None = None
     ending_detail: str | None = None
@@ -74,7 +73,6 @@ class Progress:
     gone: dict[int, float] = field(default_factory=dict)
     t0: float | None = None
     clocks: dict[int, dict] = field(default_factory=dict)
-    refused: str | None = None
     outages: list[list[float | None]] = field(default_factory=list)
     restarts: list[dict] = field(default_factory=list)
     away: set[int] = field(default_factory=set)
@@ -151,10 +149,9 @@ class Supervisor:
             return
         self.p.ending, self.p.ending_detail = ending, detail or None
         if isinstance(exc, Interrupted):
-            self.p.interrupted, self.p.signal = True, exc.name
+            self.p.signal = exc.name
             self.rec.log(f"interrupted ({exc.name}): stopping every agent")
         elif ending == "refused":
-            self.p.refused = detail
             self.rec.log(f"START REFUSED: {detail}")
         else:
             self.rec.log(f"RUN ENDED ({ending}): {detail}")

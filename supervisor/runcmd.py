@@ -104,7 +104,6 @@ def main(args: argparse.Namespace) -> int:
         listen = args.listen or [f"tcp/127.0.0.1:{free_port()}"]
         endpoint = listen[0].replace("0.0.0.0", "127.0.0.1")
         mode = args.mode or "router"
-    _writable(out)
     fresh_folder(out, args.overwrite)
     extra, creds = _security(args, out, sc.N, embedded=not args.connect)
     if args.connect:
@@ -134,17 +133,6 @@ def main(args: argparse.Namespace) -> int:
             sup.close()
     print(f"wrote {out / 'report.md'}")
     return _say_ending(summary, sup.trace if args.debug else None)
-
-
-def _writable(out: Path) -> None:
-    """``--out`` must be a folder we can write (made if missing)."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".etcnet-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ValueError(f"--out {out}: expected a writable folder ({exc.strerror})") from None
 
 
 def _no_other_supervisor(session: zenoh.Session, run_id: str) -> None:

@@ -26,7 +26,8 @@ from supervisor.dashboard import Dashboard, View
 from supervisor.foxglove_live import LiveServer
 from supervisor.scenarios import scenario_from_args
 from supervisor.secrets import read_credentials
-from supervisor.session import make_config
+from transport.config import make_config
+from transport.session import open_session
 
 POLL_S = 0.01
 
@@ -102,7 +103,7 @@ def main(args: argparse.Namespace) -> int:
     view = View(sc.N, sc.run.h, sc.run.T)
     theta = (sc.N - 1) * sc.n if sc.trigger.rule in PREDICTOR_RULES else 0
     end = None if args.seconds is None else time.monotonic() + args.seconds
-    with zenoh.open(conf) as session:
+    with open_session(conf, args.connect, lambda line: print(f"etcnet watch: {line}", flush=True)) as session:
         w = Watcher(session, args.run_id, view, sc.n, theta, sc.run.steps)
         try:
             if args.foxglove is not None:

@@ -69,6 +69,17 @@ def lines(path: Path) -> list[str]:
     return text[:text.rfind("\n") + 1].splitlines()
 
 
+def telemetry_past(folder: Path, step: int, agent: int | None = None, tail: int = 30):
+    """A ``wait_for`` predicate: a telemetry line of ``agent`` (any if None) at ``step`` or later
+    among the last ``tail`` lines of the run folder's ``telemetry.jsonl``."""
+    import json
+
+    def check() -> bool:
+        return any(json.loads(x)["step"] >= step and agent in (None, json.loads(x)["agent"])
+                   for x in lines(folder / "telemetry.jsonl")[-tail:])
+    return check
+
+
 def agent_pids(run_dir: Path) -> dict[int, int]:
     """PIDs the supervisor logged for its agents."""
     import re

@@ -15,7 +15,7 @@ import pytest
 
 from protocol.reference import simulate
 from protocol.scenario import load
-from tests.conftest import SCENARIOS, lines, wait_for
+from tests.conftest import SCENARIOS, telemetry_past, wait_for
 from tests.dockerenv import Docker, DockerUnavailable, Project, docker_processes
 
 pytestmark = [pytest.mark.slow, pytest.mark.docker]
@@ -99,19 +99,12 @@ def test_compose_up_runs_the_paper_example_equal_to_the_reference(engine, capsys
               f"late {late}, overruns {sum(v or 0 for v in s['overruns'])}")
 
 
-def _telemetry_past(folder, agent: int, step: int):
-    def check():
-        return any(json.loads(x)["agent"] == agent and json.loads(x)["step"] >= step
-                   for x in lines(folder / "telemetry.jsonl")[-30:])
-    return check
-
-
 def test_agent_container_killed_comes_back_by_its_restart_policy_and_resumes(engine, capsys):
     run_id = "fault"
     with _running(engine, run_id, "1") as (project, states):
         wait_for(lambda: project.volume("runs").joinpath(run_id).is_dir(), 120, "the run folder")
         folder = project.volume("runs") / run_id
-        wait_for(_telemetry_past(folder, 5, 1000), 120, "agent 5 past step 1000")
+        wait_for(telemetry_past(folder, 1000, agent=5), 120, "agent 5 past step 1000")
         assert (project.volume("checkpoints") / "agent5.ckpt").exists()
         (victim,) = project.containers("agent5")
         # a crash, not a stop: 'docker kill' marks a container stopped by hand, and Docker never

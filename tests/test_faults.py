@@ -9,15 +9,10 @@ import time
 
 import pytest
 
-from tests.conftest import LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, lines, wait_for
+from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, telemetry_past,
+                            wait_for)
 
 pytestmark = pytest.mark.slow
-
-
-def _telemetry_past(out, step):
-    def check():
-        return any(json.loads(x)["step"] >= step for x in lines(out / "telemetry.jsonl")[-12:])
-    return check
 
 
 def _gone(pids) -> bool:
@@ -36,7 +31,7 @@ def test_sigkill_of_the_supervisor_stops_every_agent_it_launched_at_once(tmp_pat
                             "--scale", "1", "--out", str(out), "--supervisor-grace", str(grace)],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        wait_for(_telemetry_past(out, 100), LIMITS.start, "telemetry past step 100")
+        wait_for(telemetry_past(out, 100), LIMITS.start, "telemetry past step 100")
         pids = list(agent_pids(out).values())
         assert len(pids) == 6
         sup.send_signal(signal.SIGKILL)
@@ -78,7 +73,7 @@ def test_router_killed_and_restarted_every_gap_refetched(tmp_path, capsys):
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
         # the paper's example fires most of its events between t = 12 s and t = 19 s
-        wait_for(_telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
+        wait_for(telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         routers[0].send_signal(signal.SIGKILL)
         routers[0].wait(timeout=10)
         wait_for(lambda: "ROUTER LOST" in (out / "log.txt").read_text(), LIMITS.event, "the outage in the log")
@@ -112,7 +107,7 @@ def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path, capsy
                             "--scale", "1", "--out", str(out), "--restart"],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        wait_for(_telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
+        wait_for(telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         victim = agent_pids(out)[5]
         os.kill(victim, signal.SIGKILL)
         wait_for(lambda: "agent 5 back" in (out / "log.txt").read_text(), 2.0,

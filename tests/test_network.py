@@ -9,7 +9,7 @@ import time
 import pytest
 
 from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_equal_to_reference, assert_gone,
-                            etcnet, lines, wait_for)
+                            etcnet, lines, telemetry_past, wait_for)
 
 pytestmark = pytest.mark.slow
 
@@ -52,20 +52,11 @@ def _start(tmp_path, *extra):
     return out, proc
 
 
-def _telemetry_past(out, step):
-    def check():
-        for line in lines(out / "telemetry.jsonl")[-12:]:
-            if json.loads(line)["step"] >= step:
-                return True
-        return False
-    return check
-
-
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_mid_run_stops_everyone_and_writes_the_run_folder(tmp_path, sig):
     out, proc = _start(tmp_path)
     try:
-        wait_for(_telemetry_past(out, 400), LIMITS.start, "telemetry past step 400")
+        wait_for(telemetry_past(out, 400), LIMITS.start, "telemetry past step 400")
         pids = agent_pids(out)
         sent = time.monotonic()
         proc.send_signal(sig)
@@ -91,7 +82,7 @@ def test_a_signal_mid_run_stops_everyone_and_writes_the_run_folder(tmp_path, sig
 def test_kill_9_of_one_agent_is_logged_within_a_second(tmp_path):
     out, proc = _start(tmp_path)
     try:
-        wait_for(_telemetry_past(out, 200), LIMITS.start, "telemetry past step 200")
+        wait_for(telemetry_past(out, 200), LIMITS.start, "telemetry past step 200")
         pids = agent_pids(out)
         killed = time.monotonic()
         import os
