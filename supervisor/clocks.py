@@ -9,15 +9,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Callable
 
-import zenoh
-
-from protocol import keys
 from protocol.bodies import ClockReply
 from protocol.messages import Inbox, Status
 
 TRIES = 5
-TIMEOUT_S = 2.0
+# one query: (receipt wall time, payload) of each reply of an agent
+Query = Callable[[int], list[tuple[float, bytes]]]
 
 
 @dataclass(frozen=True)
@@ -38,18 +37,13 @@ class ClockReading:
                 f"(+- {self.rtt / 2 * 1e3:.3f} ms, round trip {self.rtt * 1e3:.3f} ms)")
 
 
-def measure(session: zenoh.Session, run: str, agent: int, inbox: Inbox,
-            tries: int = TRIES) -> ClockReading | None:
+def measure(query: Query, agent: int, inbox: Inbox, tries: int = TRIES) -> ClockReading | None:
     """The best of ``tries`` query/reply exchanges with one agent, or None if none answered."""
     best: ClockReading | None = None
     for _ in range(tries):
         t1 = time.time()
-        replies = session.get(keys.agent_key(run, agent, "clock"), timeout=TIMEOUT_S)
-        for reply in replies:
-            t4 = time.time()
-            if reply.ok is None:
-                continue
-            msg = inbox.other(agent, reply.ok.payload.to_bytes(), Status)
+        for t4, payload in query(agent):
+            msg = inbox.other(agent, payload, Status)
             if msg is None or not isinstance(msg.body, ClockReply):
                 continue
             reading = ClockReading(agent, msg.body.host, msg.body.clock - (t1 + t4) / 2, t4 - t1)

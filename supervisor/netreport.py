@@ -15,6 +15,7 @@ from protocol.scenario import Scenario
 from supervisor import figures
 from supervisor.dashboard import COLLAPSE_ABOVE
 from supervisor.endings import exit_code, sentence
+from supervisor.lifecycle import State
 from supervisor.outputs import write_json
 from supervisor.recorder import Recorder
 
@@ -33,10 +34,10 @@ def common_states(sc: Scenario, summaries: dict[int, dict]) -> tuple[np.ndarray 
     return x, e
 
 
-def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[dict, np.ndarray | None,
-                                                                             np.ndarray | None, list]:
+def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict, scale: float
+                    ) -> tuple[dict, np.ndarray | None, np.ndarray | None, list]:
     ids = range(1, sc.N + 1)
-    sm = p.summaries
+    sm = p.fleet.summaries()
     steps = [sm[i]["event_steps"] if i in sm else sorted(p.events_seen.get(i, [])) for i in ids]
     x, e = common_states(sc, sm)
     hs = sum(sm[i]["sent"]["handshake"] for i in sm)
@@ -58,13 +59,16 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
         "rejected": rejected, "rejected_per_agent": per("rejected", {}),
         "rejected_at_supervisor": dict(sup_rejected),
         "overruns": per("overruns"), "max_lag_s": per("max_lag"),
-        "agents_lost": sorted(p.lost), "steps_done": per("step"),
+        "agents_lost": sorted(p.fleet.lost()), "steps_done": per("step"),
         "interrupted": p.ending == "interrupted", "final_step": int(x.shape[0] - 1) if x is not None else None,
-        "restarts": _restarts(p),
+        "restarts": _restarts(p, scale),
         "refused": p.ending_detail if p.ending == "refused" else None, "ending": p.ending, "signal": p.signal,
         "ending_detail": p.ending_detail, "exit_code": exit_code(p.ending, p.signal),
-        "agent_status": [_status(sc, p, i) for i in ids], "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
-                                                 for a, b in p.outages], "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
+        "agent_status": [_status(sc, p, i) for i in ids],
+        "agent_lifecycle": [p.fleet.lives[i].state.value for i in ids],
+        "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
+                           for a, b in p.fleet.outages],
+        "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
         "gaps": per("gaps", 0), "refetched": per("refetched", 0),
         "unrecovered": per("unrecovered", 0), "refetch_queries": per("queries", 0),
     })
@@ -72,26 +76,30 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict) -> tuple[di
 
 
 def _status(sc: Scenario, p: "Progress", agent: int) -> str:
-    """lost (liveliness gone without a summary), complete (summary at T), stopped (a summary
-    before T: stopped on purpose), missing (no summary, never seen to leave)."""
-    if agent in p.lost:
-        return "lost"
-    if agent not in p.summaries:
+    """From the agent's lifecycle: lost (liveliness gone without a summary), died (its process
+    exited before it joined), complete (summary at T), stopped (a summary before T: stopped on
+    purpose), missing (no summary, never seen to leave)."""
+    life = p.fleet.lives[agent]
+    if life.state in (State.LOST, State.DIED):
+        return life.state.value
+    if life.summary is None:
         return "missing"
-    return "complete" if p.summaries[agent]["step"] == sc.run.steps else "stopped"
+    return "complete" if life.summary["step"] == sc.run.steps else "stopped"
 
 
-def _restarts(p: "Progress") -> list[dict]:
+def _restarts(p: "Progress", scale: float) -> list[dict]:
     """What the supervisor saw of each restart, with what the restarted agent said of it."""
-    out = []
-    for r in p.restarts:
-        said = p.summaries.get(r["agent"], {}).get("restarts", [])
-        nth = sum(1 for q in out if q["agent"] == r["agent"])
+    out: list[dict] = []
+    summaries = p.fleet.summaries()
+    for r in p.fleet.restarts:
+        said = summaries.get(r.agent, {}).get("restarts", [])
+        nth = sum(1 for q in out if q["agent"] == r.agent)
         # an agent that died again before its next checkpoint forgot that restart
         resumed = said[nth] if nth < len(said) else {}
-        rel = {k: (r[k] - r["died"]) if r.get(k) is not None else None
+        rel = {k: (getattr(r, k) - r.died) if getattr(r, k) is not None else None
                for k in ("respawned", "back", "first_record")}
-        out.append({"agent": r["agent"], "died_sim": r["died_sim"], "restarted_after_s": rel["respawned"],
+        died_sim = (r.died - (p.t0 or 0.0)) * scale
+        out.append({"agent": r.agent, "died_sim": died_sim, "restarted_after_s": rel["respawned"],
                     "back_after_s": rel["back"], "first_record_after_s": rel["first_record"],
                     "checkpoint_step": resumed.get("checkpoint_step"),
                     "resumed_step": resumed.get("resumed_step")})
@@ -101,7 +109,7 @@ def _restarts(p: "Progress") -> list[dict]:
 def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected: dict,
                   rec: Recorder) -> dict:
     """Write ``summary.json``, figures and ``report.md``; return the summary."""
-    net, x, e, steps = network_summary(sc, p, sup_rejected)
+    net, x, e, steps = network_summary(sc, p, sup_rejected, opts.scale)
     ref, trace = simulate(sc)
     net["reference"] = ref
     net["scale"] = opts.scale

@@ -93,25 +93,30 @@ def play(run: RunFolder, speed: float, rec: Recorder, live: LiveServer | None) -
 def rerender(run: RunFolder, rec: Recorder) -> dict:
     """Summary, figures, report and ``run.mcap`` again, with the code of ``etcnet run``."""
     from supervisor.netreport import write_outputs
+    from supervisor.lifecycle import Fleet, Restart
     from supervisor.run import Progress, RunOptions
 
     s = run.summary
     # how the run ended, as it ended (run folders from before the ending keys: complete or
     # interrupted)
     ending = s.get("ending", "interrupted" if s.get("interrupted") else "complete")
-    p = Progress(summaries=run.summaries, t0=s.get("t0"), ending=ending, signal=s.get("signal"),
+    t0, scale = s.get("t0"), s["scale"]
+    # restarts as the run saw them, relative to the death
+    restarts = []
+    for r in s["restarts"]:
+        died = (t0 or 0.0) + r["died_sim"] / scale
+        after = [None if r[k] is None else died + r[k]
+                 for k in ("restarted_after_s", "back_after_s", "first_record_after_s")]
+        restarts.append(Restart(r["agent"], died, *after))
+    dead = [i + 1 for i, status in enumerate(s.get("agent_status", [])) if status == "died"]
+    fleet = Fleet.recorded(run.scenario.N, run.summaries, s["agents_lost"], dead,
+                           [[o["start"], o["end"]] for o in s["router_outages"]], restarts)
+    p = Progress(fleet, t0=t0, ending=ending, signal=s.get("signal"),
                  ending_detail=s.get("ending_detail") or s.get("refused"),
-                 lost={a: 0.0 for a in s["agents_lost"]},
-                 clocks={int(k): v for k, v in s["clocks"].items()},
-                 outages=[[o["start"], o["end"]] for o in s["router_outages"]])
-    p.joined.update(run.summaries)
+                 clocks={int(k): v for k, v in s["clocks"].items()})
     for r in run.events:
         if r["step"] > 0:
             p.events_seen.setdefault(r["agent"], []).append(r["step"])
-    # restarts as the run saw them, relative to the death (died = 0)
-    p.restarts = [{"agent": r["agent"], "died": 0.0, "died_sim": r["died_sim"],
-                   "respawned": r["restarted_after_s"], "back": r["back_after_s"],
-                   "first_record": r["first_record_after_s"]} for r in s["restarts"]]
     opts = RunOptions(str(run.path / SCENARIO_FILE), run.path, s["scale"], run_id=s["run_id"])
     # log.txt is the run's: its stamps count from the run's recorder, not this one
     rec.wall_start = s.get("log_wall0") or rec.wall_start

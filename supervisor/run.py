@@ -1,4 +1,11 @@
-"""One network run: launch N agents, handshake, clock check, start, record, stop, report."""
+"""One network run: launch N agents, handshake, clock check, start, record, stop, report.
+
+This module knows no Zenoh: it talks through a :class:`transport.supervisor.SupervisorLink`
+whose callbacks, like the process-exit watchers, only queue. The supervisor blocks on that one
+queue, up to its next deadline (the dashboard's refresh, a DELETE to judge, the join timeout,
+the horizon), and keeps what it knows of each agent in one lifecycle per agent
+(:class:`supervisor.lifecycle.Fleet`).
+"""
 
 from __future__ import annotations
 
@@ -8,8 +15,7 @@ import time
 import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-
-import zenoh
+from typing import Any, Callable
 
 from protocol import keys
 from protocol.model import PREDICTOR_RULES
@@ -21,17 +27,19 @@ from protocol.scenario import Scenario
 from supervisor.clocks import measure
 from supervisor.dashboard import Dashboard, View
 from supervisor.endings import Interrupted, NotStarted, Signals, StartRefused, guarded
-from supervisor.faults import RestartLog, Restarter, RouterWatch
+from supervisor.exits import watch_exit
+from supervisor.faults import Restarter
 from supervisor.launcher import Launcher
+from supervisor.lifecycle import Change, Fleet, State
 from supervisor.recorder import Recorder
 from supervisor.secrets import Secrets
+from transport.supervisor import SupervisorLink
 
-# longest a wait blocks without a message: timers (DELETE judgement, router, dead agents)
-TICK_S = 0.05
-# a liveliness DELETE is judged this long after it came, with the router's state of then
-SETTLE_S = 0.25
+Item = tuple[str, str, Any]
 # while waiting for external agents, a line on who joined and who is missing this often
 WHO_EVERY_S = 5.0
+# the dashboard (and the router check without an etcnet router's token) this often
+REFRESH_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -58,35 +66,37 @@ class RunOptions:
 
 @dataclass
 class Progress:
-    """What the supervisor has seen of the run so far."""
+    """What the supervisor has seen of the run: every agent's lifecycle, how the run ended."""
 
-    joined: set[int] = field(default_factory=set)
-    ready: dict[int, dict] = field(default_factory=dict)
-    summaries: dict[int, dict] = field(default_factory=dict)
-    lost: dict[int, float] = field(default_factory=dict)
+    fleet: Fleet
     events_seen: dict[int, list[int]] = field(default_factory=dict)
     ending: str = "complete"
     signal: str | None = None
     ending_detail: str | None = None
-    stopping: bool = False
-    left: set[int] = field(default_factory=set)
-    gone: dict[int, float] = field(default_factory=dict)
     t0: float | None = None
     clocks: dict[int, dict] = field(default_factory=dict)
-    outages: list[list[float | None]] = field(default_factory=list)
-    restarts: list[dict] = field(default_factory=list)
-    away: set[int] = field(default_factory=set)
 
 
 class Supervisor:
-    """One network run over an open session (the embedded router or a client of one)."""
+    """One network run over a link (the embedded router's session or a client of one).
 
-    def __init__(self, session: zenoh.Session, sc: Scenario, opts: RunOptions) -> None:
-        self.s, self.sc, self.opts = session, sc, opts
+    Parameters
+    ----------
+    connect : callable
+        ``connect(put)``: the run's :class:`SupervisorLink`, its callbacks feeding ``put``.
+    fault : callable, optional
+        A test hook: called at the start of the monitor phase (``tests/test_endings.py``
+        raises from it to show how an unexpected exception ends a run).
+    """
+
+    def __init__(self, connect: Callable[[Callable[[Item], None]], SupervisorLink], sc: Scenario,
+                 opts: RunOptions, fault: Callable[[], None] | None = None) -> None:
+        self.sc, self.opts, self.fault = sc, opts, fault
         self.run = opts.run_id
         self.rec = Recorder(opts.out)
         self.launcher = Launcher(opts.out / "agents")
-        self.p = Progress()
+        self.fleet = Fleet(sc.N, time.time, self._note, external=opts.external)
+        self.p = Progress(self.fleet)
         self.trace: str | None = None  # the traceback of an unexpected error, if one ended the run
         self.view = View(sc.N, sc.run.h, sc.run.T)
         n, N = sc.n, sc.N
@@ -94,25 +104,11 @@ class Supervisor:
         self.inbox = Inbox(Expect(self.run, None, n, theta, N, sc.run.steps, time.time))
         self.hash = fingerprint(sc)
         # every callback only queues; the main thread blocks on the queue (no polling)
-        self.q: queue.SimpleQueue[tuple[str, str, object]] = queue.SimpleQueue()
-        put = self.q.put
-        self.live = session.liveliness().declare_subscriber(
-            keys.all_agents(self.run, "alive"),
-            lambda s: put(("live", str(s.key_expr), s.kind == zenoh.SampleKind.PUT)), history=True)
-        self.sub_status = session.declare_subscriber(
-            keys.all_agents(self.run, "status"),
-            lambda s: put(("status", str(s.key_expr), s.payload.to_bytes())))
-        self.sub_event = session.declare_subscriber(
-            keys.all_agents(self.run, "event"),
-            lambda s: put(("event", str(s.key_expr), s.payload.to_bytes())))
-        self.pub_control = session.declare_publisher(
-            keys.control_key(self.run), congestion_control=zenoh.CongestionControl.BLOCK,
-            reliability=zenoh.Reliability.RELIABLE)
-        self.token = session.liveliness().declare_token(keys.supervisor_alive(self.run))
-        self.router = RouterWatch(session, opts.client, self.p, self.rec, self._sim_at)
-        self.restarts = RestartLog(self.p, self.rec, self._sim_at, opts.external)
-        self.restarter = Restarter(self.launcher, self.restarts, self.rec, self._checkpoints(),
-                                   self._agent_argv) if opts.restart else None
+        self.q: queue.SimpleQueue[Item] = queue.SimpleQueue()
+        self.router_check = True  # check the router at the next wake
+        self.link = connect(self.q.put)
+        self.restarter = Restarter(self.launcher, self.fleet, self.rec, self._checkpoints(),
+                                   self._agent_argv, self._watch) if opts.restart else None
 
     # ---- phases -----------------------------------------------------------------
     def execute(self, signals: Signals | None = None) -> dict:
@@ -132,7 +128,7 @@ class Supervisor:
 
     def _phases(self) -> None:
         self._launch()
-        self._wait(lambda: len(self.p.joined) == self.sc.N, "every agent's liveliness token")
+        self._wait(lambda: len(self.fleet.joined()) == self.sc.N, "every agent's liveliness token")
         self.rec.log(f"all {self.sc.N} agents joined; handshake")
         self._control(Handshake(self.hash))
         self._wait(self._all_ready, "every agent ready")
@@ -140,6 +136,9 @@ class Supervisor:
         self.p.t0 = time.time() + self.opts.start_lead
         self.rec.log(f"start: t0 = {self.p.t0:.3f}, scale {self.opts.scale:g}")
         self._control(Start(self.p.t0, self.opts.scale))
+        self.fleet.start()
+        if self.fault is not None:
+            self.fault()
         self._monitor()
 
     def _ended(self, ending: str, detail: str, exc: BaseException) -> None:
@@ -162,8 +161,8 @@ class Supervisor:
     def _judge(self) -> None:
         """A run that reached its end without every agent's full summary lost agents."""
         S = self.sc.run.steps
-        full = {a for a, s in self.p.summaries.items() if s["step"] == S}
-        if self.p.ending == "complete" and (self.p.lost or len(full) < self.sc.N):
+        full = {a for a, s in self.fleet.summaries().items() if s["step"] == S}
+        if self.p.ending == "complete" and (self.fleet.lost() or len(full) < self.sc.N):
             self.p.ending = "lost"
             missing = sorted(set(range(1, self.sc.N + 1)) - full)
             self.p.ending_detail = f"agents without a summary at step {S}: {missing}"
@@ -174,7 +173,12 @@ class Supervisor:
             return
         for i in range(1, self.sc.N + 1):
             proc = self.launcher.spawn(i, self._agent_argv(i))
+            self.fleet.launched(i)
+            self._watch(i, proc.pid)
             self.rec.log(f"agent {i}: pid {proc.pid}", echo=False)
+
+    def _watch(self, agent: int, pid: int) -> None:
+        watch_exit(agent, pid, self.q.put)
 
     def _agent_argv(self, i: int) -> list[str]:
         argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
@@ -195,11 +199,12 @@ class Supervisor:
 
     def _all_ready(self) -> bool:
         """Every agent ready; one whose scenario differs from ours is refused by name."""
-        for agent, ready in sorted(self.p.ready.items()):
+        readies = self.fleet.readies()
+        for agent, ready in sorted(readies.items()):
             if ready["hash"] != self.hash:
                 raise StartRefused(f"agent {agent} runs another scenario, rule or init: hash "
                                    f"{ready['hash']} against the supervisor's {self.hash}")
-        return len(self.p.ready) == self.sc.N
+        return len(readies) == self.sc.N
 
     def _check_clocks(self) -> None:
         # t0 is a wall-clock instant: an agent whose clock is off runs its boundaries off
@@ -207,7 +212,7 @@ class Supervisor:
         tol = self.sc.run.h / (10 * self.opts.scale) if tol is None else tol
         bad = []
         for i in range(1, self.sc.N + 1):
-            reading = measure(self.s, self.run, i, self.inbox)
+            reading = measure(self.link.clock_replies, i, self.inbox)
             if reading is None:
                 raise StartRefused(f"agent {i} did not answer the clock query")
             self.p.clocks[i] = {**asdict(reading), "tolerance": tol}
@@ -218,98 +223,90 @@ class Supervisor:
             raise StartRefused("; ".join(bad) + f": beyond the tolerance of {tol * 1e3:.3f} ms "
                                "(a tenth of a step unless --clock-tolerance says otherwise)")
 
-    def _wait(self, done, what: str) -> None:
-        deadline = time.monotonic() + self.opts.join_timeout
-        next_note = time.monotonic() + WHO_EVERY_S
+    def _wait(self, done: Callable[[], bool], what: str) -> None:
+        deadline = time.time() + self.opts.join_timeout
+        next_note = time.time() + WHO_EVERY_S
         while not done():
-            if self.opts.external and time.monotonic() >= next_note:
+            if self.opts.external and time.time() >= next_note:
                 # external agents are started by hand: say who is still missing
                 self.rec.log(f"waiting for {what}: {self._who()}")
                 next_note += WHO_EVERY_S
-            self._drain()
             dead = self.launcher.dead()
             if dead:
                 raise NotStarted("agent_died", f"agent process exited before the start: {dead} "
                                  f"(exit codes; see {self.opts.out / 'agents'})")
-            if time.monotonic() > deadline:
+            if time.time() > deadline:
                 raise NotStarted("join_timeout", f"timed out after {self.opts.join_timeout:g} s "
                                  f"waiting for {what} ({self._who()})")
-            self._pause()
+            self._pump(min(deadline, next_note) if self.opts.external else deadline)
 
     def _who(self) -> str:
-        everyone = set(range(1, self.sc.N + 1))
-        return (f"joined {sorted(self.p.joined)}, ready {sorted(self.p.ready)}, missing "
-                f"{sorted(everyone - self.p.joined)}")
+        everyone, joined = set(range(1, self.sc.N + 1)), self.fleet.joined()
+        return (f"joined {sorted(joined)}, ready {sorted(self.fleet.readies())}, missing "
+                f"{sorted(everyone - joined)}")
 
     def _monitor(self) -> None:
         T_wall = self.sc.run.T / self.opts.scale
         hard_end = self.p.t0 + T_wall + 10.0 + 2 * self.opts.grace
-        next_line = next_watch = time.monotonic()
+        next_line = time.time()
         with Dashboard(self.view) as dash:
-            while True:
-                self._drain()
-                if time.monotonic() >= next_watch:
-                    self.router.poll()
-                    if self.restarter:
-                        self.restarter.poll()
-                    next_watch = time.monotonic() + TICK_S
-                expected = set(range(1, self.sc.N + 1)) - self.restarts.gone(self.p.lost)
-                if expected <= set(self.p.summaries) and self.restarts.pending() is None:
-                    break
+            while not self.fleet.done():
                 if time.time() > hard_end:
                     self.rec.log("horizon passed without every summary; stopping")
                     break
-                if time.monotonic() >= next_line:
+                if time.time() >= next_line:
                     self.rec.dashboard(dash.refresh())
-                    next_line += 1.0
-                self._pause()
+                    next_line += REFRESH_S
+                    self.router_check = True
+                self._pump(min(next_line, hard_end))
             self.rec.dashboard(dash.refresh())
 
     def _stop(self) -> None:
-        self.p.stopping = True
+        self.fleet.stop()
         try:
             reasons = {"complete": "end", "interrupted": "interrupted", "refused": "refused"}
             self._control(Stop(reasons.get(self.p.ending, "error")))
             # agents stopped mid-run still send a summary: give them a moment to arrive
-            end = time.monotonic() + self.opts.grace
-            while time.monotonic() < end:
-                self._drain()
-                alive = set(self.p.joined) - set(self.p.lost)
-                if alive <= set(self.p.summaries) and not any(
-                        p.alive() for p in self.launcher.procs.values()):
-                    break
-                self._pause()
+            end = time.time() + self.opts.grace
+            while time.time() < end and not self.fleet.quiet(launched=not self.opts.external):
+                self._pump(end)
         finally:
             how = self.launcher.shutdown(self.opts.grace)
             for a, end_how in sorted(how.items()):
                 self.rec.log(f"agent {a}: {end_how}", echo=False)
-            for agent in sorted(self.p.left - set(self.p.summaries)):
-                # gone after the stop without a summary: that is a loss, not a stop
-                self.p.lost[agent] = time.time()
-                self.rec.log(f"AGENT LOST: agent {agent} left after the stop without a summary")
+            self._pump(time.time())  # what came meanwhile: summaries, DELETEs, exits
+            self.fleet.finish()
 
     # ---- messages ---------------------------------------------------------------
     def _control(self, body: Handshake | Start | Stop) -> None:
-        self.pub_control.put(encode(Control(self.run, body)))
+        self.link.publish(encode(Control(self.run, body)))
 
-    def _pause(self) -> None:
-        """Block until a message arrives or :data:`TICK_S` passes, then take what came."""
+    def _pump(self, until: float) -> None:
+        """Block until something arrives or the earliest deadline (``until``, the fleet's),
+        take everything that came in arrival order, then judge what is due."""
+        due = self.fleet.next_deadline()
+        due = until if due is None else min(until, due)
         try:
-            self._take(*self.q.get(timeout=TICK_S))
+            self._take(*self.q.get(timeout=max(0.0, due - time.time())))
         except queue.Empty:
-            pass
-        self._drain()
-
-    def _drain(self) -> None:
-        """Take every message that has arrived, in arrival order; judge the DELETEs due."""
+            self.router_check = True
         while True:
             try:
                 self._take(*self.q.get_nowait())
             except queue.Empty:
                 break
-        self._judge_gone()
+        if self.router_check and self.opts.client:
+            self._router(self.link.router_up())
+        self.router_check = False
+        self.fleet.tick()
 
-    def _take(self, tag: str, key: str, data) -> None:
+    def _take(self, tag: str, key: str, data: Any) -> None:
+        if tag == "exit":
+            self._on_exit(int(key), data)
+            return
+        if tag == "router":
+            self.router_check = True
+            return
         parsed = keys.parse_agent_key(key)
         if parsed is None:
             return
@@ -320,21 +317,39 @@ class Supervisor:
         else:
             self._on_event(parsed[1], data)
 
+    def _on_exit(self, agent: int, pid: int) -> None:
+        proc = self.launcher.procs.get(agent)
+        if proc is None or proc.pid != pid:
+            return  # the process of before a restart
+        self.fleet.exited(agent, proc.proc.poll())
+        if self.restarter is not None and self.fleet.started and not self.fleet.stopping:
+            self.restarter.on_exit(agent)
+
     def _on_live(self, agent: int, put: bool) -> None:
-        if put:
-            self.p.joined.add(agent)
-            self.p.away.discard(agent)
-            self.restarts.on_back(agent, self.p.lost.pop(agent, None))
-            self.view.alive.add(agent)
-            self.p.gone.pop(agent, None)
+        self.router_check = True  # a DELETE may be the router's outage: judged with it
+        (self.view.alive.add if put else self.view.alive.discard)(agent)
+        self.fleet.live(agent, put)
+
+    def _router(self, up: bool) -> None:
+        if not self.fleet.router(up):
             return
-        self.view.alive.discard(agent)
-        if agent in self.p.summaries:
-            return
-        if self.p.stopping:
-            self.p.left.add(agent)  # judged once the stop is over: summary or lost
-            return
-        self.p.gone.setdefault(agent, time.monotonic())
+        start, end = self.fleet.outages[-1]
+        if end is None:
+            self.rec.log(f"ROUTER LOST at sim t = {self._sim_at(start):.2f} s: waiting for it to come back")
+        else:
+            self.rec.log(f"router back after {end - start:.2f} s")
+
+    def _note(self, c: Change) -> None:
+        """Log a transition of an agent's lifecycle; the faults on the console too."""
+        life = self.fleet.lives[c.agent]
+        if c.new is State.LOST:
+            gone = life.gone_at if life.gone_at is not None else c.at
+            self.rec.log(f"AGENT LOST: agent {c.agent}: {c.why} (gone at sim t = "
+                         f"{self._sim_at(gone):.2f} s)")
+        elif c.new in (State.AWAY, State.DIED) or c.old in (State.AWAY, State.LOST, State.RESTARTING):
+            self.rec.log(f"agent {c.agent} {c.new.value}: {c.why}")
+        else:
+            self.rec.log(f"agent {c.agent}: {c.old.value} -> {c.new.value}: {c.why}", echo=False)
 
     def _on_event(self, agent: int, data: bytes) -> None:
         ev = self.inbox.event(agent, data)
@@ -342,30 +357,10 @@ class Supervisor:
             return
         if ev.step > 0:
             self.p.events_seen.setdefault(ev.agent, []).append(ev.step)
-        self.restarts.on_record(ev.agent)
+        self.fleet.record(ev.agent)
         self.rec.jsonl("events.jsonl", {"agent": ev.agent, "seq": ev.seq, "step": ev.step,
                                         "t": ev.step * self.sc.run.h, "x": ev.x, "theta": ev.theta,
                                         "wall": time.time()})
-
-    def _judge_gone(self) -> None:
-        """A DELETE is judged :data:`SETTLE_S` after it came, together with what the router
-        did meanwhile: the order in which the two were noticed decides nothing."""
-        now = time.monotonic()
-        for agent, since in sorted(self.p.gone.items()):
-            if now - since < SETTLE_S:
-                continue
-            del self.p.gone[agent]
-            if agent in self.p.summaries:
-                continue
-            if self.p.stopping:
-                self.p.left.add(agent)  # judged once the stop is over: summary or lost
-                continue
-            if self.router.cut_off():
-                self.p.away.add(agent)  # not lost: cut off with us, expected back
-                continue
-            self.p.lost[agent] = time.time()
-            self.rec.log(f"AGENT LOST: agent {agent} liveliness gone at sim t = "
-                         f"{self._sim_at(time.time() - (now - since)):.2f} s")
 
     def _on_status(self, agent: int, data: bytes) -> None:
         msg = self.inbox.other(agent, data, Status)
@@ -373,12 +368,12 @@ class Supervisor:
             return
         body, data = msg.body, data_of(msg.body)
         if isinstance(body, Ready):
-            self.p.ready[msg.agent] = data
+            self.fleet.ready(msg.agent, data)
         elif isinstance(body, Telemetry):
             self.view.update(msg.agent, data)
             self.rec.jsonl("telemetry.jsonl", {"agent": msg.agent, **data, "wall": time.time()})
         elif isinstance(body, Summary):
-            self.p.summaries[msg.agent] = data
+            self.fleet.summarized(msg.agent, data)
             self.rec.jsonl("agent_summaries.jsonl", {"agent": msg.agent, **data})
             self.rec.log(f"agent {msg.agent}: summary at step {body.step}, {body.events} events",
                          echo=False)
@@ -389,6 +384,5 @@ class Supervisor:
         return 0.0 if self.p.t0 is None else (wall - self.p.t0) * self.opts.scale
 
     def close(self) -> None:
-        for obj in (self.token, self.live, self.sub_status, self.sub_event, self.pub_control):
-            obj.undeclare()
+        self.link.close()
         self.rec.close()

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 import secrets
 import sys
 import time
 from pathlib import Path
-
-import zenoh
+from typing import TYPE_CHECKING, Callable
 
 from protocol.errors import ScenarioError
 from protocol.flags import integer, number, run_id
@@ -19,11 +19,15 @@ from supervisor.foxglove_live import add_foxglove_flag, start_live
 from supervisor.outputs import fresh_folder
 from supervisor.endings import ENDINGS, Signals
 from transport.liveliness import live_tokens
-from transport.session import open_session
+from transport.session import open_session, quiet_logs
+from transport.supervisor import SupervisorLink
 from supervisor.run import RunOptions, Supervisor
 from supervisor.scenarios import scenario_from_args
 from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import free_port, make_config
+
+if TYPE_CHECKING:
+    import zenoh
 
 
 ROUTER_TIMEOUT_S = 30.0
@@ -115,11 +119,12 @@ def main(args: argparse.Namespace) -> int:
                       secrets=creds, supervisor_grace=args.supervisor_grace,
                       client=mode == "client", restart=args.restart,
                       join_timeout=args.join_timeout or max(60.0, float(sc.N)))
-    zenoh.init_log_from_env_or("error")
+    quiet_logs()
     with open_session(conf, args.connect, lambda line: print(f"etcnet run: {line}", flush=True)) as session:
         if args.connect:
             _no_other_supervisor(session, run_id)
-        sup = Supervisor(session, sc, opts)
+        sup = Supervisor(lambda put: SupervisorLink(session, run_id, put, opts.client), sc, opts,
+                         _fault_hook())
         sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale {scale:g}, "
                     f"{mode} session on {endpoint}; folder {out}")
         live = None
@@ -135,7 +140,18 @@ def main(args: argparse.Namespace) -> int:
     return _say_ending(summary, sup.trace if args.debug else None)
 
 
-def _no_other_supervisor(session: zenoh.Session, run_id: str) -> None:
+def _fault_hook() -> "Callable[[], None] | None":
+    """Test hook: ``ETCNET_TEST_FAULT=monitor`` raises an unexpected exception once the run has
+    started (``tests/test_endings.py``: how an unexpected error ends a run)."""
+    if os.environ.get("ETCNET_TEST_FAULT") != "monitor":
+        return None
+
+    def fault() -> None:
+        raise RuntimeError("injected fault (ETCNET_TEST_FAULT=monitor)")
+    return fault
+
+
+def _no_other_supervisor(session: "zenoh.Session", run_id: str) -> None:
     """Two supervisors on one run id would both send the start: refuse the second."""
     if live_tokens(session, keys.supervisor_alive(run_id)):
         raise ValueError(f"--run-id {run_id}: a supervisor of this run is already live on that router")

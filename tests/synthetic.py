@@ -21,6 +21,7 @@ from protocol.generate import random_scenario_text
 from protocol.reference import Reference
 from protocol.scenario import load
 from supervisor.netreport import write_outputs
+from supervisor.lifecycle import Fleet
 from supervisor.recorder import Recorder
 from supervisor.run import Progress, RunOptions
 
@@ -46,7 +47,7 @@ def write_run(out: Path, N: int = 100, T: float = 20.0, seed: int = 1,
     t0 = 1.0e9  # a wall instant; scale 1
     rec = Recorder(out)
     rec.log(f"run synthetic: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale 1", echo=False)
-    p = Progress(t0=t0)
+    summaries = {}
     thr = trace.threshold
     for s in range(0, sc.run.steps + 1, EVERY):
         for i, core in enumerate(ref.cores):
@@ -65,9 +66,9 @@ def write_run(out: Path, N: int = 100, T: float = 20.0, seed: int = 1,
                    "restarts": [], "sent": {"events": len(trace.event_steps[i]) + 1,
                                             "event_bytes": 0, "handshake": 0},
                    "max_lag": 0.0, "overrun_steps": []}
-        p.summaries[i + 1] = summary
-        p.joined.add(i + 1)
+        summaries[i + 1] = summary
         rec.jsonl("agent_summaries.jsonl", {"agent": i + 1, **summary})
+    p = Progress(Fleet.recorded(sc.N, summaries), t0=t0)
     opts = RunOptions(str(path), out, 1.0, run_id="synthetic")
     write_outputs(sc, opts, p, {}, rec)
     rec.close()

@@ -13,6 +13,11 @@ from transport.config import reason
 SAY_EVERY_S = 5.0
 
 
+def quiet_logs() -> None:
+    """Zenoh's own log: errors only, unless RUST_LOG says otherwise."""
+    zenoh.init_log_from_env_or("error")
+
+
 def open_session(conf: zenoh.Config, connect: Sequence[str], say: Callable[[str], None],
                  every: float = SAY_EVERY_S) -> zenoh.Session:
     """``zenoh.open`` in a helper thread while this one reports the wait every ``every`` s.
