@@ -233,8 +233,8 @@ class Supervisor:
                 next_note += WHO_EVERY_S
             dead = self.launcher.dead()
             if dead:
-                raise NotStarted("agent_died", f"agent process exited before the start: {dead} "
-                                 f"(exit codes; see {self.opts.out / 'agents'})")
+                raise NotStarted("agent_died", f"agents {sorted(dead)} (exit codes {dead}; see "
+                                 f"{self.opts.out / 'agents'})")
             if time.time() > deadline:
                 raise NotStarted("join_timeout", f"timed out after {self.opts.join_timeout:g} s "
                                  f"waiting for {what} ({self._who()})")
@@ -334,6 +334,8 @@ class Supervisor:
         if not self.fleet.router(up):
             return
         start, end = self.fleet.outages[-1]
+        self.rec.jsonl("lifecycle.jsonl", {"router": "lost" if end is None else "back",
+                                           "wall": start if end is None else end})
         if end is None:
             self.rec.log(f"ROUTER LOST at sim t = {self._sim_at(start):.2f} s: waiting for it to come back")
         else:
@@ -342,12 +344,16 @@ class Supervisor:
     def _note(self, c: Change) -> None:
         """Log a transition of an agent's lifecycle; the faults on the console too."""
         life = self.fleet.lives[c.agent]
+        self.rec.jsonl("lifecycle.jsonl", {"agent": c.agent, "from": c.old.value, "to": c.new.value,
+                                           "why": c.why, "wall": c.at})
         if c.new is State.LOST:
             gone = life.gone_at if life.gone_at is not None else c.at
             self.rec.log(f"AGENT LOST: agent {c.agent}: {c.why} (gone at sim t = "
                          f"{self._sim_at(gone):.2f} s)")
-        elif c.new in (State.AWAY, State.DIED) or c.old in (State.AWAY, State.LOST, State.RESTARTING):
+        elif c.new in (State.AWAY, State.DIED):
             self.rec.log(f"agent {c.agent} {c.new.value}: {c.why}")
+        elif c.old in (State.AWAY, State.LOST, State.RESTARTING) and c.new is not State.RESTARTING:
+            self.rec.log(f"agent {c.agent} {c.why}")  # back, and how long it took
         else:
             self.rec.log(f"agent {c.agent}: {c.old.value} -> {c.new.value}: {c.why}", echo=False)
 

@@ -80,6 +80,16 @@ def telemetry_past(folder: Path, step: int, agent: int | None = None, tail: int 
     return check
 
 
+def jsonl_has(path: Path, **match):
+    """A ``wait_for`` predicate: a line of the JSON-lines file ``path`` holding every item of
+    ``match`` (the supervisor's ``lifecycle.jsonl``: ``agent=6, to="lost"``, ``router="lost"``)."""
+    import json
+
+    def check() -> bool:
+        return any(match.items() <= json.loads(x).items() for x in lines(path))
+    return check
+
+
 def agent_pids(run_dir: Path) -> dict[int, int]:
     """PIDs the supervisor logged for its agents."""
     import re

@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, telemetry_past,
-                            wait_for)
+from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, jsonl_has,
+                            telemetry_past, wait_for)
 
 pytestmark = pytest.mark.slow
 
@@ -36,7 +36,7 @@ def test_sigkill_of_the_supervisor_stops_every_agent_it_launched_at_once(tmp_pat
         assert len(pids) == 6
         sup.send_signal(signal.SIGKILL)
         killed = time.monotonic()
-        sup.wait(timeout=10)
+        sup.wait(timeout=LIMITS.event)
         wait_for(lambda: _gone(pids), LIMITS.event, "every agent gone")
         took = time.monotonic() - killed
     finally:
@@ -75,11 +75,12 @@ def test_router_killed_and_restarted_every_gap_refetched(tmp_path, capsys):
         # the paper's example fires most of its events between t = 12 s and t = 19 s
         wait_for(telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         routers[0].send_signal(signal.SIGKILL)
-        routers[0].wait(timeout=10)
-        wait_for(lambda: "ROUTER LOST" in (out / "log.txt").read_text(), LIMITS.event, "the outage in the log")
+        routers[0].wait(timeout=LIMITS.event)
+        wait_for(jsonl_has(out / "lifecycle.jsonl", router="lost"), LIMITS.event,
+                 "the outage in the supervisor's lifecycle.jsonl")
         time.sleep(0.5)  # the outage itself: records published now are lost
         routers.append(_router(port))
-        assert sup.wait(timeout=90) == 0
+        assert sup.wait(timeout=LIMITS.run) == 0
     finally:
         for p in [sup, *routers]:
             p.kill()
@@ -110,9 +111,9 @@ def test_kill_9_with_restart_agent_back_within_2_s_and_consensus(tmp_path, capsy
         wait_for(telemetry_past(out, 1250), LIMITS.start, "telemetry past step 1250")
         victim = agent_pids(out)[5]
         os.kill(victim, signal.SIGKILL)
-        wait_for(lambda: "agent 5 back" in (out / "log.txt").read_text(), 2.0,
-                 "agent 5 back within 2 s", poll=0.005)
-        assert sup.wait(timeout=90) == 0
+        wait_for(jsonl_has(out / "lifecycle.jsonl", agent=5, **{"from": "restarting", "to": "running"}),
+                 2.0, "agent 5 back (restarting -> running) within 2 s", poll=0.005)
+        assert sup.wait(timeout=LIMITS.run) == 0
     finally:
         sup.kill()
     s = json.loads((out / "summary.json").read_text())

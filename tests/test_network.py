@@ -9,12 +9,12 @@ import time
 import pytest
 
 from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_equal_to_reference, assert_gone,
-                            etcnet, lines, telemetry_past, wait_for)
+                            etcnet, jsonl_has, lines, telemetry_past, wait_for)
 
 pytestmark = pytest.mark.slow
 
 
-def _run(tmp_path, scenario="paper.toml", *extra, timeout=180):
+def _run(tmp_path, scenario="paper.toml", *extra, timeout=LIMITS.run):
     out = tmp_path / "run"
     res = etcnet("run", str(SCENARIOS / scenario), "--scale", "4", "--out", str(out), *extra,
                  timeout=timeout)
@@ -87,8 +87,8 @@ def test_kill_9_of_one_agent_is_logged_within_a_second(tmp_path):
         killed = time.monotonic()
         import os
         os.kill(pids[6], signal.SIGKILL)
-        wait_for(lambda: any("AGENT LOST: agent 6" in x for x in lines(out / "log.txt")), LIMITS.event,
-                 "the supervisor's lost-agent line", poll=0.005)
+        wait_for(jsonl_has(out / "lifecycle.jsonl", agent=6, to="lost"), LIMITS.event,
+                 "agent 6 lost in the supervisor's lifecycle.jsonl", poll=0.005)
         noticed = time.monotonic() - killed
         print(f"\nkill -9 of agent 6: AGENT LOST logged {noticed:.3f} s after the kill")
         assert noticed < 1.0, noticed
