@@ -172,6 +172,8 @@ class Fleet:
         """Its summary came: whatever it was doing, it is done (a late one after a DELETE too)."""
         life = self.lives[agent]
         life.summary = body
+        if life.state in (State.EXPECTED, State.LAUNCHED, State.DIED):
+            return  # never seen to join: kept, but it moves nothing
         gone = life.state in (State.GONE, State.AWAY, State.LOST) or life.exited
         self._go(agent, State.STOPPED if gone else State.SUMMARY, f"summary at step {body['step']}")
 

@@ -176,6 +176,12 @@ def test_a_restarted_agent_that_dies_again_is_gone_then_lost():
     assert f.lives[2].state is State.LOST
 
 
+def test_a_summary_of_an_agent_never_seen_to_join_moves_nothing():
+    f, clock, _ = _fleet(2)
+    f.summarized(2, {"step": 0})
+    assert f.lives[2].state is State.EXPECTED and f.joined() == set() and not f.done()
+
+
 def test_process_dead_before_joining_died_not_lost():
     f, clock, changes = _fleet(2)
     f.launched(1)
