@@ -7,13 +7,11 @@ import signal
 import threading
 from pathlib import Path
 
-import zenoh
-
-from protocol import keys
 from protocol.netconfig import tls
 from supervisor.secrets import Secrets, load_secrets, make_secrets
 from supervisor.session import make_config
-from transport.session import open_session
+from transport.session import open_session, quiet_logs
+from transport.supervisor import RouterPresence
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
@@ -39,34 +37,19 @@ def main(args: argparse.Namespace) -> int:
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
-    zenoh.init_log_from_env_or("error")
+    quiet_logs()
     with open_session(conf, [], print) as session:
-        token = session.liveliness().declare_token(keys.router_alive())
-        watch = None if args.exit_after_run is None else _exit_after(session, args.exit_after_run, done)
+        presence = RouterPresence(session, args.exit_after_run, lambda: _exit(args.exit_after_run, done))
         peers = f"; connected to {', '.join(args.connect)}" if args.connect else ""
         print(f"etcnet router: listening on {', '.join(listen)}{peers}", flush=True)
         done.wait()
-        if watch is not None:
-            watch.undeclare()
-        token.undeclare()
+        presence.close()
     print("etcnet router: stopped", flush=True)
     return 0
 
 
-def _exit_after(session: zenoh.Session, run: str, done: threading.Event) -> zenoh.Subscriber:
-    """Set ``done`` when the supervisor of ``run`` has come and gone (its token deleted).
-
-    The supervisor decides when a run is over; a router that serves that one run (a compose
-    service) ends with it, so every container of the run exits by itself.
-    """
-    seen = threading.Event()
-
-    def on_sample(sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.PUT:
-            seen.set()
-        elif seen.is_set():
-            print(f"etcnet router: the supervisor of run {run} is gone; exiting", flush=True)
-            done.set()
-
-    return session.liveliness().declare_subscriber(keys.supervisor_alive(run), on_sample,
-                                                   history=True)
+def _exit(run: str, done: threading.Event) -> None:
+    """The supervisor decides when a run is over; a router that serves that one run (a compose
+    service) ends with it, so every container of the run exits by itself."""
+    print(f"etcnet router: the supervisor of run {run} is gone; exiting", flush=True)
+    done.set()

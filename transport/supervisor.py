@@ -94,3 +94,30 @@ class SupervisorLink(Listener):
     def router_up(self) -> bool:
         """A router is connected (always True when this session is the router)."""
         return not self.client or bool(list(self.s.info.routers_zid()))
+
+
+class RouterPresence:
+    """An ``etcnet router``'s token and, with ``run``, a watch on that run's supervisor.
+
+    Parameters
+    ----------
+    run : str or None
+        Call ``gone()`` once the supervisor of ``run`` has come and gone (its token deleted).
+    """
+
+    def __init__(self, session: zenoh.Session, run: str | None, gone: Callable[[], None]) -> None:
+        self.decl: list[Any] = [session.liveliness().declare_token(keys.router_alive())]
+        if run is not None:
+            seen = [False]
+
+            def on_sample(sample: zenoh.Sample) -> None:
+                if _kind(sample):
+                    seen[0] = True
+                elif seen[0]:
+                    gone()
+            self.decl.append(session.liveliness().declare_subscriber(
+                keys.supervisor_alive(run), on_sample, history=True))
+
+    def close(self) -> None:
+        for obj in reversed(self.decl):
+            obj.undeclare()
