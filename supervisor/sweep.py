@@ -115,7 +115,10 @@ def execute(sweep: Sweep, processes: int | None = None, progress: bool | None = 
     if processes == 1:
         results = (run_job(sweep.scenario, sweep.window, j) for j in jobs)
         return _collect(results, len(jobs), show)
-    with multiprocessing.Pool(processes, _init_worker, (sweep.scenario, sweep.window)) as pool:
+    # forkserver, not fork: a fork of a process that holds Zenoh's threads (the test process,
+    # a supervisor) can inherit a lock held by one of them and hang for ever
+    ctx = multiprocessing.get_context("forkserver")
+    with ctx.Pool(processes, _init_worker, (sweep.scenario, sweep.window)) as pool:
         rows = _collect(pool.imap_unordered(_work, jobs), len(jobs), show)
     order = {j: k for k, j in enumerate(jobs)}
     return sorted(rows, key=lambda r: order[Job(r["rule"], r["c0"], r["c1"], r["alpha"], r["seed"])])
