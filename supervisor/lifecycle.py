@@ -217,7 +217,7 @@ class Fleet:
         return False
 
     def stop(self) -> None:
-        """The stop was sent: from now on an agent gone without a summary is judged at :meth:`finish`."""
+        """The stop was sent: an agent gone without a summary is judged at :meth:`finish`."""
         self.stopping = True
 
     def finish(self) -> None:

@@ -39,7 +39,8 @@ def main(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: done.set())
     quiet_logs()
     with open_session(conf, [], print) as session:
-        presence = RouterPresence(session, args.exit_after_run, lambda: _exit(args.exit_after_run, done))
+        run = args.exit_after_run
+        presence = RouterPresence(session, run, lambda: _exit(run, done))
         peers = f"; connected to {', '.join(args.connect)}" if args.connect else ""
         print(f"etcnet router: listening on {', '.join(listen)}{peers}", flush=True)
         done.wait()

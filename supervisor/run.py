@@ -337,7 +337,8 @@ class Supervisor:
         self.rec.jsonl("lifecycle.jsonl", {"router": "lost" if end is None else "back",
                                            "wall": start if end is None else end})
         if end is None:
-            self.rec.log(f"ROUTER LOST at sim t = {self._sim_at(start):.2f} s: waiting for it to come back")
+            self.rec.log(f"ROUTER LOST at sim t = {self._sim_at(start):.2f} s: waiting for it to "
+                         "come back")
         else:
             self.rec.log(f"router back after {end - start:.2f} s")
 

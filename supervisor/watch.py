@@ -107,7 +107,8 @@ def main(args: argparse.Namespace) -> int:
     view = View(sc.N, sc.run.h, sc.run.T)
     theta = (sc.N - 1) * sc.n if sc.trigger.rule in PREDICTOR_RULES else 0
     end = None if args.seconds is None else time.time() + args.seconds
-    with open_session(conf, args.connect, lambda line: print(f"etcnet watch: {line}", flush=True)) as session:
+    say = lambda line: print(f"etcnet watch: {line}", flush=True)  # noqa: E731
+    with open_session(conf, args.connect, say) as session:
         w = Watcher(view, args.run_id, sc.n, theta, sc.run.steps)
         listener = Listener(session, args.run_id, w.q.put, supervisor=True)
         try:

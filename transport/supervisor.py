@@ -26,7 +26,8 @@ Put = Callable[[tuple[str, str, Any]], None]
 CLOCK_TIMEOUT_S = 2.0
 
 
-def _to(put: Put, tag: str, convert: Callable[[zenoh.Sample], Any]) -> Callable[[zenoh.Sample], None]:
+def _to(put: Put, tag: str,
+        convert: Callable[[zenoh.Sample], Any]) -> Callable[[zenoh.Sample], None]:
     return lambda sample: put((tag, str(sample.key_expr), convert(sample)))
 
 
@@ -38,11 +39,14 @@ class Listener:
     """Subscribers on run ``run``: agents' tokens, status and event keys (and, with
     ``supervisor``, the supervisor's token). Declares no publisher, queryable or token."""
 
-    def __init__(self, session: zenoh.Session, run: str, put: Put, supervisor: bool = False) -> None:
+    def __init__(self, session: zenoh.Session, run: str, put: Put,
+                 supervisor: bool = False) -> None:
         live = session.liveliness()
         self.decl: list[Any] = [
-            live.declare_subscriber(keys.all_agents(run, "alive"), _to(put, "live", _kind), history=True),
-            session.declare_subscriber(keys.all_agents(run, "status"), _to(put, "status", _payload)),
+            live.declare_subscriber(keys.all_agents(run, "alive"), _to(put, "live", _kind),
+                                    history=True),
+            session.declare_subscriber(keys.all_agents(run, "status"),
+                                       _to(put, "status", _payload)),
             session.declare_subscriber(keys.all_agents(run, "event"), _to(put, "event", _payload)),
         ]
         if supervisor:
@@ -82,7 +86,8 @@ class SupervisorLink(Listener):
         """Put one control message (reliable, congestion control BLOCK)."""
         self.control.put(payload)
 
-    def clock_replies(self, agent: int, timeout: float = CLOCK_TIMEOUT_S) -> list[tuple[float, bytes]]:
+    def clock_replies(self, agent: int,
+                      timeout: float = CLOCK_TIMEOUT_S) -> list[tuple[float, bytes]]:
         """Query ``agent``'s clock once: ``(receipt wall time, payload)`` of each reply."""
         out = []
         for reply in self.s.get(keys.agent_key(self.run, agent, "clock"), timeout=timeout):
