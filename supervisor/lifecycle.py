@@ -221,9 +221,9 @@ class Fleet:
         self.stopping = True
 
     def finish(self) -> None:
-        """The stop is over: every agent gone or away without its summary is lost."""
+        """The stop is over: every agent gone, away or restarting without its summary is lost."""
         for a, life in self.lives.items():
-            if life.state in (State.GONE, State.AWAY):
+            if life.state in (State.GONE, State.AWAY, State.RESTARTING):
                 self._lose(life, "gone after the stop without a summary")
 
     def tick(self) -> None:
@@ -244,8 +244,10 @@ class Fleet:
         if back is not None and self.of(State.AWAY):
             times.append(back + self.come_back)
         if self.external:
+            # only the waits still running: one over decides nothing more
+            now = self.clock()
             times += [life.lost_at + self.rejoin for life in self.lives.values()
-                      if life.state is State.LOST and life.lost_at is not None]
+                      if life.state is State.LOST and life.lost_at + self.rejoin > now]
         return min(times, default=None)
 
     def done(self) -> bool:

@@ -167,6 +167,15 @@ def test_restart_goes_through_restarting_to_running_and_is_recorded():
         (died, died + 0.1, died + 0.5, died + 0.7))
 
 
+def test_an_agent_still_restarting_when_the_stop_is_over_is_lost():
+    f, clock, _ = _running()
+    f.exited(2, -9)
+    f.restarting(2)
+    f.stop()
+    f.finish()
+    assert f.lives[2].state is State.LOST
+
+
 def test_a_restarted_agent_that_dies_again_is_gone_then_lost():
     f, clock, _ = _running()
     f.exited(2, -9)
@@ -212,6 +221,7 @@ def test_external_agent_never_back_is_given_up_after_rejoin():
     f.summarized(2, {"step": 2000})
     _settle(f, clock)
     assert f.done() and f.lost() == {1: clock.t - REJOIN_S}
+    assert f.next_deadline() is None  # a wait that is over is no deadline (no busy loop)
 
 
 def test_stop_waits_for_every_launched_process():
