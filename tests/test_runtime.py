@@ -1,94 +1,283 @@
-"""The agent runtime without Zenoh: in-memory link and queue, fake clock, no sleep."""
+"""The agent runtime without Zenoh: runtimes on an in-memory bus and one fake clock, no sleep.
+
+Every phase and fault of agent/runtime.py's state machine, driven by agent/memory.py's
+discrete-event loop; a whole network is compared with the reference bit for bit.
+"""
 
 import time
 
+import numpy as np
 import pytest
 
-from agent.memory import FakeClock, Idle, MemoryInbound, MemoryLink
-from agent.node import AgentNode, AgentOptions
+from agent.memory import Idle, MemoryNet
+from agent.phase import Phase
 from protocol import keys
 from protocol.bodies import Handshake, Start, Stop, Summary
 from protocol.fingerprint import fingerprint
+from protocol.generate import random_scenario_text
 from protocol.messages import Control, Expect, Status, decode, encode
+from protocol.reference import Reference
+from protocol.scenario import load
+from protocol.threads import one_blas_thread
 from tests.wire import bad_data, envelope, valid_bodies
 
 RUN = "mem1"
+SCALE = 4.0
 
 
-def _agent(paper, agent=1, **opts):
-    clock = FakeClock()
-    inbound = MemoryInbound(clock)
-    links = []
-
-    def connect(put, clock_reply, neighbours):
-        links.append(MemoryLink(put, clock_reply, neighbours))
-        return links[0]
-
-    node = AgentNode(paper, AgentOptions(agent, RUN, stop_grace=0.0, **opts), connect, clock, inbound)
-    return node, inbound, links[0], clock
+def _net(sc, agents=None, **opts) -> MemoryNet:
+    return MemoryNet(sc, RUN, agents, **{"stop_grace": 0.0, **opts})
 
 
 def _control(body) -> bytes:
     return encode(Control(RUN, body))
 
 
-def _statuses(link, paper):
-    ex = Expect(RUN, None, paper.n, None, paper.N, paper.run.steps)
-    return [decode(p, ex, Status).body for p in link.published["status"]]
+def _statuses(net, agent=None):
+    ex = Expect(RUN, None, net.sc.n, None, net.sc.N, net.sc.run.steps)
+    return [decode(p, ex, Status).body for i, p in net.statuses if agent in (None, i)]
+
+
+def _summaries(net) -> dict:
+    ex = Expect(RUN, None, net.sc.n, None, net.sc.N, net.sc.run.steps)
+    out = {}
+    for i, p in net.statuses:
+        body = decode(p, ex, Status).body
+        if isinstance(body, Summary):
+            out[i] = body
+    return out
+
+
+def _start(net, scale=SCALE) -> float:
+    """What the supervisor does: handshake, every agent ready, a start half a second ahead."""
+    net.control(Handshake(fingerprint(net.sc)))
+    net.run(net.when(lambda rt: rt.phase is Phase.READY))
+    t0 = net.clock.time() + 0.5
+    net.control(Start(t0, scale))
+    net.run(net.when(lambda rt: rt.phase is Phase.RUNNING))
+    return t0
+
+
+def _assert_reference(net, latency=0) -> None:
+    """Every agent's states, errors and events equal the reference's, bit for bit."""
+    with one_blas_thread():
+        summary, trace = Reference(net.sc, latency).run()
+    got = _summaries(net)
+    assert sorted(got) == list(range(1, net.sc.N + 1))
+    for i, s in got.items():
+        assert s.step == net.sc.run.steps
+        assert np.array_equal(np.reshape(s.x, (-1, net.sc.n)), trace.x[:, i - 1])
+        assert np.array_equal(s.e, trace.error_norm[:, i - 1])
+        assert list(s.event_steps) == trace.event_steps[i - 1]
+        assert s.late == summary["late_records"][i - 1] and s.overruns == 0
+
+
+def test_the_papers_six_agents_equal_the_reference_bit_for_bit(paper):
+    net = _net(paper)
+    t0 = _start(net)
+    net.run()
+    _assert_reference(net)
+    # T ended the run: the fake clock stands at the last boundary, t0 + T / scale
+    assert net.clock.time() == pytest.approx(t0 + paper.run.T / SCALE)
+    assert sum(len(net.links[i].published["handshake"]) for i in net.links) > 0
+
+
+def test_a_random_20_agent_digraph_equals_the_reference(tmp_path):
+    path = tmp_path / "random20.toml"
+    path.write_text(random_scenario_text(20, 1.0, seed=3))
+    sc = load(path).with_rule("predictor")
+    net = _net(sc)
+    _start(net, scale=1.0)
+    net.run()
+    _assert_reference(net)
+
+
+@pytest.mark.parametrize("rule,T", [("zero-input", 4.0), ("predictor", 20.0)])
+def test_a_late_record_is_corrected_exactly(paper, rule, T):
+    sc = paper.replace(run={"T": T}).with_rule(rule)
+    net = _net(sc)
+    _start(net)
+    net.latency = 2.5 * sc.run.h / SCALE  # every record arrives two boundaries late
+    net.run()
+    _assert_reference(net, latency=2)
+    assert sum(s.late for s in _summaries(net).values()) > 0
+
+
+def test_a_stop_mid_run_ends_every_agent_within_the_same_instant(paper):
+    net = _net(paper)
+    _start(net)
+    net.run(net.when(lambda rt: rt.core.s >= 100))
+    at = net.clock.t
+    net.control(Stop("interrupted"))
+    net.run()
+    assert net.clock.t == at  # no time passed
+    got = _summaries(net)
+    assert sorted(got) == list(range(1, 7)) and {s.step for s in got.values()} == {100}
 
 
 def test_hostile_control_is_counted_and_a_stop_still_works(paper):
-    node, inbound, link, clock = _agent(paper)
-    bad = [envelope(RUN, b.KIND, d) for b in valid_bodies(clock.time()) if b.KIND in
+    net = _net(paper, agents=[1])
+    bad = [envelope(RUN, b.KIND, d) for b in valid_bodies(net.clock.time()) if b.KIND in
            ("handshake", "start", "stop") for d in bad_data(b)]
     for payload in bad:
-        inbound.put("control", None, payload)
-    inbound.put("control", None, _control(Stop("end")))
+        net.inbound[1].put("control", None, payload)
+    net.inbound[1].put("control", None, _control(Stop("end")))
     began = time.monotonic()
-    assert node.main() == 0
-    assert time.monotonic() - began < 1.0 and clock.t == 0.0  # no time passed, none waited
-    assert sum(node.inbox.rejected.values()) == len(bad) > 50
-    (summary,) = _statuses(link, paper)
-    assert isinstance(summary, Summary) and summary.step == 0 and summary.rejected == node.inbox.rejected
+    net.run()
+    rt = net.runtimes[1]
+    assert time.monotonic() - began < 1.0 and net.clock.t == 0.0  # no time passed, none waited
+    assert sum(rt.inbox.rejected.values()) == len(bad) > 50
+    (summary,) = _statuses(net)
+    assert isinstance(summary, Summary) and summary.step == 0 and summary.rejected == rt.inbox.rejected
+
+
+def test_hostile_control_mid_run_changes_nothing(paper):
+    sc = paper.replace(run={"T": 2.0})
+    net = _net(sc)
+    _start(net)
+    net.run(net.when(lambda rt: rt.core.s >= 50))
+    bad = [envelope(RUN, b.KIND, d) for b in valid_bodies(net.clock.time()) for d in bad_data(b)]
+    for payload in bad:
+        net.put_all("control", None, payload)
+    net.control(Handshake(fingerprint(sc)))      # well formed, not what a running agent waits for
+    net.control(Start(net.clock.time(), 100.0))
+    net.run()
+    _assert_reference(net)
+    for rt in net.runtimes.values():
+        assert sum(rt.inbox.rejected.values()) > 50 and rt.ignored_controls == 2
 
 
 def test_a_start_before_the_handshake_is_not_kept(paper):
-    node, inbound, link, clock = _agent(paper)
-    inbound.put("control", None, _control(Start(clock.time() + 1.0, 4.0)))
-    inbound.put("control", None, _control(Handshake(fingerprint(paper))))
+    net = _net(paper, agents=[1])
+    q = net.inbound[1]
+    q.put("control", None, _control(Start(net.clock.time() + 1.0, 4.0)))
+    q.put("control", None, _control(Handshake(fingerprint(paper))))
     with pytest.raises(Idle):  # handshake begun: now it waits for its neighbours' relays
-        node.main()
-    assert node.controls == [] and node.ignored_controls == 1
-    assert len(link.published["handshake"]) == 1  # its first relay round went out
+        net.run()
+    rt = net.runtimes[1]
+    assert rt.phase is Phase.RELAYING and rt.ignored_controls == 1
+    assert len(net.links[1].published["handshake"]) == 1  # its first relay round went out
+
+
+def test_a_start_before_the_handshake_of_a_whole_network_is_not_kept(paper):
+    net = _net(paper)
+    net.control(Start(net.clock.time() + 1.0, 4.0))
+    net.control(Handshake(fingerprint(paper)))
+    net.run(net.when(lambda rt: rt.phase is Phase.READY))
+    assert all(rt.ignored_controls == 1 and rt.clock is None for rt in net.runtimes.values())
 
 
 def test_supervisor_gone_for_the_grace_stops_the_agent(paper):
-    node, inbound, link, clock = _agent(paper, supervisor_grace=5.0)
+    net = _net(paper, agents=[1], supervisor_grace=5.0)
     key = keys.supervisor_alive(RUN)
-    inbound.put("supervisor", None, (key, True))
-    inbound.put("supervisor", None, (key, False))
-    assert node.main() == 0
-    assert clock.t == pytest.approx(5.0)  # it waited exactly the grace, on the fake clock
-    (summary,) = _statuses(link, paper)
+    net.inbound[1].put("supervisor", None, (key, True))
+    net.inbound[1].put("supervisor", None, (key, False))
+    net.run()
+    assert net.clock.t == pytest.approx(5.0)  # it waited exactly the grace, on the fake clock
+    (summary,) = _statuses(net)
     assert summary.supervisor_lost and summary.supervisor_outages == 1
 
 
+def test_supervisor_gone_mid_run_stops_every_agent_after_the_grace(paper):
+    net = _net(paper, supervisor_grace=0.5)
+    key = keys.supervisor_alive(RUN)
+    net.put_all("supervisor", None, (key, True))
+    _start(net)
+    net.run(net.when(lambda rt: rt.core.s >= 40))
+    gone = net.clock.t
+    net.put_all("supervisor", None, (key, False))
+    net.run()
+    assert net.clock.t - gone == pytest.approx(0.5)
+    got = _summaries(net)
+    steps = 40 + round(0.5 * SCALE / paper.run.h)
+    assert all(s.supervisor_lost and abs(s.step - steps) <= 1 for s in got.values())
+
+
+def test_supervisor_back_within_the_grace_changes_nothing(paper):
+    sc = paper.replace(run={"T": 2.0})
+    net = _net(sc, supervisor_grace=0.5)
+    key = keys.supervisor_alive(RUN)
+    net.put_all("supervisor", None, (key, True))
+    _start(net)
+    net.run(net.when(lambda rt: rt.core.s >= 40))
+    net.put_all("supervisor", None, (key, False))
+    net.run(net.when(lambda rt: rt.core.s >= 60))  # 0.05 s of wall time at scale 4: within 0.5
+    net.put_all("supervisor", None, (key, True))
+    net.run()
+    _assert_reference(net)
+    assert all(s.supervisor_outages == 1 and not s.supervisor_lost for s in _summaries(net).values())
+
+
 def test_a_neighbour_back_after_an_outage_is_asked_for_what_it_sent(paper):
-    node, inbound, link, clock = _agent(paper)
-    j = node.neighbours[0]
-    alive = keys.agent_key(RUN, j, "alive")
-    inbound.put("alive", None, (alive, True))   # seen once
-    inbound.put("alive", None, (alive, False))  # gone with the router
-    inbound.put("alive", None, (alive, True))   # back: what it sent meanwhile may be lost
-    inbound.put("control", None, _control(Stop("end")))
-    node.main()
-    assert link.fetches == [(j, 0)]
+    net = _net(paper, agents=[1])
+    j = net.runtimes[1].neighbours[0]
+    net.liveliness(j, True)   # seen once
+    net.liveliness(j, False)  # gone with the router
+    net.liveliness(j, True)   # back: what it sent meanwhile may be lost
+    net.inbound[1].put("control", None, _control(Stop("end")))
+    net.run()
+    assert net.links[1].fetches == [(j, 0)]
+
+
+def test_records_lost_in_an_outage_are_refetched_when_the_neighbour_is_back(paper):
+    sc = paper.replace(run={"T": 4.0}).with_rule("zero-input")  # events from step 200 on
+    net = _net(sc)
+    for i in range(1, 7):
+        net.liveliness(i, True)
+    _start(net)
+    net.run(net.when(lambda rt: rt.core.s >= 200))
+    net.cut.add(4)          # agent 4's records are lost
+    net.liveliness(4, False)
+    sent = len(net.links[4].published["event"])
+    net.run(net.when(lambda rt: rt.core.s >= 350))
+    lost = len(net.links[4].published["event"]) - sent
+    assert lost > 0
+    net.cut.discard(4)
+    net.liveliness(4, True)  # back: its out-neighbours ask for what it sent meanwhile
+    net.run()
+    got = _summaries(net)
+    receivers = [k + 1 for k in sc.graph.out_neighbours(3)]
+    for i in receivers:
+        assert got[i].refetched >= lost and got[i].unrecovered == 0
+        rt = net.runtimes[i]
+        assert rt.core.recv_seq[3] == net.runtimes[4].core.seq  # it holds 4's newest record
+    assert all(s.step == sc.run.steps for s in got.values())
+
+
+def test_restore_from_a_checkpoint_resumes_where_it_was(paper, tmp_path):
+    sc = paper.replace(run={"T": 4.0}).with_rule("zero-input")  # events from step 200 on
+    net = _net(sc, checkpoint_dir=str(tmp_path))
+    _start(net)
+    net.run(net.when(lambda rt: rt.core.s >= 300))  # a periodic checkpoint at step 300
+    old = net.remove(3)  # agent 3 crashes
+    old.ckpt.flush()     # its writer thread's last checkpoint is on disk
+    before = old.core.state()
+    new = net.add(3, restore=True)  # started again at once from the file
+    assert new.phase is Phase.RUNNING and new.core.s == 300
+    # the plant and what it holds of its neighbours as they were; one fresh record since
+    for key in ("x", "recv_seq", "s", "hist_x"):
+        assert np.array_equal(new.core.state()[key], before[key]), key
+    assert new.core.seq == before["seq"] + 1 and new.core.counters.event_steps[-1] == 300
+    assert np.array_equal(new.book.x_log, old.book.x_log)
+    # it asked each in-neighbour for what came after the last record it had
+    assert sorted(net.links[3].fetches) == sorted(
+        (j, old.inbox.last_seq.get(j, -1) + 1) for j in new.neighbours)
+    net.run()
+    got = _summaries(net)
+    assert got[3].restarts[0]["checkpoint_step"] == 300 and got[3].restarts[0]["resumed_step"] == 300
+    assert all(s.step == sc.run.steps for s in got.values())
+    with one_blas_thread():
+        _, trace = Reference(sc).run()
+    # up to the crash, the reference's events
+    before_crash = [s for s in trace.event_steps[2] if s < 300]
+    assert before_crash and [s for s in got[3].event_steps if s < 300] == before_crash
 
 
 def test_a_scenario_mismatch_answers_ready_with_its_hash_and_goes_no_further(paper):
-    node, inbound, link, clock = _agent(paper)
-    inbound.put("control", None, _control(Handshake("0" * 16)))
-    inbound.put("control", None, _control(Stop("refused")))
-    assert node.main() == 0
-    ready, summary = _statuses(link, paper)
-    assert ready.hash == fingerprint(paper) and link.published["handshake"] == []
+    net = _net(paper, agents=[1])
+    net.inbound[1].put("control", None, _control(Handshake("0" * 16)))
+    net.inbound[1].put("control", None, _control(Stop("refused")))
+    net.run()
+    ready, summary = _statuses(net)
+    assert ready.hash == fingerprint(paper) and net.links[1].published["handshake"] == []
+    assert net.runtimes[1].phase is Phase.STOPPED

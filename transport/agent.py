@@ -1,6 +1,6 @@
 """Everything one agent declares on its Zenoh session, and the handlers that feed its queue.
 
-The agent runtime (``agent/node.py``) knows only the :class:`AgentLink` methods and the items
+The agent runtime (``agent/runtime.py``) knows only the :class:`AgentLink` methods and the items
 its inbound queue receives; ``agent/memory.py`` is the same link in memory, for unit tests.
 Every callback here only converts and queues (one session thread runs them all).
 """

@@ -1,0 +1,58 @@
+"""What an agent keeps for its report: states and errors per step, its counters, its summary."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from protocol.bodies import Summary, Telemetry
+from protocol.core import AgentCore
+
+if TYPE_CHECKING:
+    from agent.runtime import AgentRuntime
+
+
+class Logbook:
+    """``x_i`` and ``||e_i||`` at every boundary, arrivals, restarts and checkpoint times."""
+
+    def __init__(self, steps: int, core: AgentCore) -> None:
+        self.x_log = np.zeros((steps + 1, core.n))
+        self.x_log[0] = core.x
+        self.e_log = np.zeros(steps + 1)
+        self.recv_wall: list[tuple[int, int, float]] = []
+        self.restarts: list[dict] = []
+        self.ckpt_s: list[float] = []
+
+    def step(self, core: AgentCore) -> None:
+        self.x_log[core.s] = core.x
+        self.e_log[core.s] = core.error_norm
+
+
+def counters(rt: AgentRuntime) -> dict:
+    """The counters telemetry and the summary share."""
+    c, clock, inbox = rt.core.counters, rt.clock, rt.inbox
+    return {"step": rt.core.s, "events": c.events, "late": c.late, "stale": c.stale,
+            "superseded": c.superseded, "overruns": clock.overruns if clock else 0,
+            "rejected": dict(inbox.rejected), "gaps": inbox.gaps,
+            "refetched": inbox.refetched, "unrecovered": inbox.unrecovered(),
+            "queries": rt.refetch.queries, "duplicates": inbox.duplicates,
+            "supervisor_outages": rt.watch.outages, "supervisor_lost": rt.supervisor_lost}
+
+
+def telemetry(rt: AgentRuntime) -> Telemetry:
+    core = rt.core
+    return Telemetry(**counters(rt), x=core.x.tolist(), e=float(core.error_norm),
+                     threshold=float(core.threshold))
+
+
+def summary(rt: AgentRuntime) -> Summary:
+    """Everything the report needs from this agent, full precision."""
+    clock, book, s = rt.clock, rt.book, rt.core.s
+    return Summary(**counters(rt), event_steps=list(rt.core.counters.event_steps),
+                   x=book.x_log[:s + 1].ravel().tolist(), e=book.e_log[:s + 1].tolist(),
+                   restarts=book.restarts, checkpoint_s=book.ckpt_s, sent=dict(rt.out.sent),
+                   max_lag=clock.max_lag if clock else 0.0,
+                   overrun_steps=clock.overrun_steps if clock else [],
+                   pub_wall=rt.out.pub_wall, recv_wall=[list(r) for r in book.recv_wall],
+                   scale=clock.scale if clock else None)

@@ -1,0 +1,54 @@
+"""What an agent sends: its records, its handshake relays and its statuses, with their counts."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from agent.refetch import SentLog
+from protocol.bodies import Ready, Summary, Telemetry
+from protocol.core import Record
+from protocol.handshake import HandshakeMsg
+from protocol.messages import Event, Relay, Status, encode
+
+
+class Publisher:
+    """Encodes and publishes on the link; keeps what a refetch or the summary needs.
+
+    Parameters
+    ----------
+    link : object
+        ``publish(topic, payload)`` (``transport.agent.AgentLink``, ``agent.memory.MemoryLink``).
+    run, agent : str, int
+        Who sends.
+    wall : callable
+        Wall-clock time of each record's publication (the latency bench reads it).
+    before_record : callable
+        Called after a record is logged and before it is sent (the checkpoint: a restarted
+        agent must never reuse a sequence number).
+    """
+
+    def __init__(self, link: Any, run: str, agent: int, wall: Callable[[], float],
+                 before_record: Callable[[], None]) -> None:
+        self.link, self.run, self.id, self.wall = link, run, agent, wall
+        self.before_record = before_record
+        self.sent = {"events": 0, "event_bytes": 0, "handshake": 0, "handshake_bytes": 0}
+        self.sent_log = SentLog()
+        self.pub_wall: list[float] = []
+
+    def record(self, rec: Record) -> None:
+        payload = encode(Event.of(self.run, rec))
+        self.sent_log.add(rec.seq, payload)
+        self.before_record()
+        self.link.publish("event", payload)
+        self.pub_wall.append(self.wall())
+        self.sent["events"] += 1
+        self.sent["event_bytes"] += len(payload)
+
+    def relay(self, msg: HandshakeMsg) -> None:
+        payload = encode(Relay.of(self.run, msg))
+        self.link.publish("handshake", payload)
+        self.sent["handshake"] += 1
+        self.sent["handshake_bytes"] += len(payload)
+
+    def status(self, body: Ready | Telemetry | Summary) -> None:
+        self.link.publish("status", encode(Status(self.run, self.id, body)))

@@ -1,0 +1,349 @@
+"""One agent's runtime as one explicit state machine: no Zenoh, no blocking, no sleep.
+
+The runtime is moved by what arrives (:meth:`AgentRuntime.take`, one inbound item) and by
+time (:meth:`AgentRuntime.on_time` once :meth:`AgentRuntime.next_deadline` has come: a step
+boundary, the stop grace, the supervisor's grace, the restore's match timeout). It never
+waits itself: a driver does (agent/driver.py blocks on the inbound queue until the next
+deadline; agent/memory.py runs several runtimes on one fake clock). Phases: agent/phase.py.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+from pathlib import Path
+from typing import Any, Callable
+
+from agent import checkpoint, restore
+from agent.clock import SYSTEM, Clock, RealTimeClock
+from agent.inbound import Item
+from agent.logbook import Logbook, summary, telemetry
+from agent.options import CHECKPOINT_EVERY, MATCH_TIMEOUT_S, AgentOptions
+from agent.phase import AWAITS, Phase
+from agent.publishing import Publisher
+from agent.refetch import Refetcher
+from agent.watch import Watch
+from protocol.bodies import ClockReply, Ready
+from protocol.core import AgentCore
+from protocol.fingerprint import fingerprint
+from protocol.handshake import Handshake, handshake_rounds
+from protocol.messages import Control, Expect, Inbox, Relay, Status, encode
+from protocol.model import Model
+from protocol.scenario import Scenario
+
+# connect(put, clock_reply, neighbours) -> the link the runtime publishes on
+Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
+# telemetry at most this often on the wall clock, whatever the scale (--telemetry-every is
+# the least number of steps between two)
+TELEMETRY_PERIOD_S = 0.1
+
+
+class AgentRuntime:
+    """Handshake, initial records, start, real-time loop, stop and restore of one agent.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario with the rule and init the supervisor asked for.
+    opts : AgentOptions
+        Id, run id, telemetry rate, clock offset, graces, checkpoints.
+    connect : callable
+        ``connect(put, clock_reply, neighbours)``: the link (``transport.agent.AgentLink``
+        over Zenoh, ``agent.memory.MemoryLink`` in tests) that feeds ``put`` and publishes.
+    put : callable
+        ``put(tag, agent, data)`` of the inbound queue the driver feeds :meth:`take` from.
+    clock : Clock
+        Wall and monotonic time (``agent.memory.FakeClock`` in tests).
+    say : callable
+        Where the runtime's log lines go.
+    """
+
+    def __init__(self, scenario: Scenario, opts: AgentOptions, connect: Connect,
+                 put: Callable[..., None], clock: Clock = SYSTEM,
+                 say: Callable[[str], None] | None = None) -> None:
+        self.sc, self.opts, self.clk = scenario, opts, clock
+        self.id, self.run = opts.agent_id, opts.run
+        self.say = say or (lambda line: print(f"etcnet agent {self.id}: {line}", flush=True))
+        self.model = Model(scenario)
+        self.core = AgentCore(self.model, self.id)
+        self.inbox = Inbox(Expect(self.run, None, self.model.n, self.model.theta_size, self.model.N,
+                                  scenario.run.steps, self.now))
+        self.hash = fingerprint(scenario)
+        self.phase = Phase.RESTORING if opts.restore else Phase.HANDSHAKE
+        self.due: float | None = None  # monotonic deadline of the phase (step, grace, timeout)
+        self.stopping = self.supervisor_lost = self.matched = False
+        self.neighbours = [j + 1 for j in self.core.in_nb]
+        self.missing_initial = set(self.neighbours)
+        self.watch = Watch(self.neighbours, clock.monotonic)
+        self.refetch = Refetcher(lambda j, first: self.link.fetch(j, first), clock.monotonic)
+        self.book = Logbook(scenario.run.steps, self.core)
+        self.clock: RealTimeClock | None = None
+        self.clock_before: dict = {"overruns": 0, "max_lag": 0.0, "overrun_steps": []}
+        self.ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
+            checkpoint.path_for(Path(opts.checkpoint_dir), self.id))
+        self.t0 = self.scale = 0.0
+        self.telemetry_every = opts.telemetry_every
+        self.ignored_controls = 0
+        self.relays: list = []
+        self.hs: Handshake | None = None
+        self.restored_from = 0  # the step of the checkpoint a restored agent resumed from
+        # the link's callbacks only queue; the driver hands each item to take()
+        self.link = connect(put, self._clock_reply, self.neighbours)
+        self.out = Publisher(self.link, self.run, self.id, clock.time, self._checkpoint_before_send)
+
+    # ---- what drives it -----------------------------------------------------------
+    def begin(self) -> None:
+        """The first transition: a restored agent sets itself back and waits to be matched."""
+        if self.phase is Phase.RESTORING:
+            self._restore()
+
+    def next_deadline(self) -> float | None:
+        """Monotonic time of the next :meth:`on_time` (None: only an item can move it)."""
+        if self.phase is Phase.STOPPED:
+            return None
+        gone = self.watch.supervisor_deadline(self.opts.supervisor_grace)
+        if gone is None or self.due is None:
+            return self.due if gone is None else gone
+        return min(gone, self.due)
+
+    def on_time(self, now: float) -> None:
+        """Time is ``now`` (monotonic): act on every deadline that has come."""
+        gone = self.watch.supervisor_deadline(self.opts.supervisor_grace)
+        if gone is not None and now >= gone and self.phase is not Phase.STOPPED:
+            self.supervisor_lost = self.stopping = True
+            self._end()
+        elif self.due is not None and now >= self.due:
+            if self.phase is Phase.RUNNING:
+                self._step()
+            elif self.phase is Phase.RESTORING:
+                self._resume()  # not matched in MATCH_TIMEOUT_S: publish anyway
+            elif self.phase is Phase.SUMMARY_SENT:
+                self._to(Phase.STOPPED)
+
+    def take(self, item: Item) -> None:
+        """Act on one inbound item the moment it arrives."""
+        if self.phase is not Phase.STOPPED:
+            self._take[item.tag](self, item)
+
+    # ---- transitions --------------------------------------------------------------
+    def _to(self, phase: Phase, due: float | None = None) -> None:
+        self.phase, self.due = phase, due
+
+    def _end(self) -> None:
+        """Send the summary (once) and stop, or wait for the supervisor's stop."""
+        if self.phase is Phase.SUMMARY_SENT:
+            self._to(Phase.STOPPED)
+            return
+        if self.ckpt is not None:
+            self.ckpt.flush()
+        self.out.status(summary(self))
+        self.say(f"stopped at step {self.core.s}; summary sent"
+                 + (" (the supervisor was gone)" if self.supervisor_lost else ""))
+        if self.stopping:
+            self._to(Phase.STOPPED)
+        else:
+            self._to(Phase.SUMMARY_SENT, self.clk.monotonic() + self.opts.stop_grace)
+
+    def _stop(self) -> None:
+        self.stopping = True
+        self._end()
+
+    def _on_handshake(self, hash_: str) -> None:
+        if hash_ != self.hash:
+            # not our run's scenario: say so (the supervisor refuses us by name), go no further
+            self.out.status(self._ready())
+            self._end()
+            return
+        rounds = handshake_rounds(self.model.adj, self.sc.init, self.model.has_theta)
+        self.hs = Handshake(self.model.adj, self.id, self.core.x, rounds)
+        if not self.hs.done:
+            self.out.relay(self.hs.message())
+        self._to(Phase.RELAYING)
+        self._relaying()
+
+    def _relaying(self) -> None:
+        hs = self.hs
+        while True:
+            while self.relays:
+                hs.receive(self.relays.pop(0))
+            if hs.done:
+                self._initial()
+                return
+            if not hs.ready():
+                return
+            hs.advance()
+            if not hs.done:
+                self.out.relay(hs.message())
+
+    def _initial(self) -> None:
+        theta0 = self.hs.theta if self.model.has_theta else None
+        self.out.record(self.core.initial_record(theta0))
+        self._to(Phase.INITIAL)
+        self._initial_held()
+
+    def _initial_held(self) -> None:
+        if self.missing_initial:
+            return
+        self.core.begin()
+        self.out.status(self._ready())
+        self.say("ready (handshake done, every initial record held)")
+        self._to(Phase.READY)
+
+    def _on_start(self, t0: float, scale: float) -> None:
+        self.t0, self.scale = t0, scale
+        self.say(f"start: t0 = {t0:.3f}, scale {scale:g}")
+        self._run()
+
+    def _run(self) -> None:
+        self.clock = clock = RealTimeClock(self.t0, self.sc.run.h, self.scale, self.opts.clock_offset,
+                                           wall=self.clk.time, **self.clock_before)
+        self.telemetry_every = max(self.opts.telemetry_every,
+                                   math.ceil(TELEMETRY_PERIOD_S / clock.step_wall - 1e-9))
+        self._next_boundary()
+
+    def _next_boundary(self) -> None:
+        if self.core.s >= self.sc.run.steps:
+            self._end()
+            return
+        self._to(Phase.RUNNING, self.clk.monotonic() + self.clock.ahead(self.core.s + 1))
+
+    def _step(self) -> None:
+        """One boundary: records were taken as they arrived, the core queued them."""
+        core = self.core
+        self.clock.mark(core.s + 1)
+        self._refetch()
+        rec = core.advance()
+        if rec is not None:
+            self.out.record(rec)
+        core.control()
+        self.book.step(core)
+        if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
+            restore.snapshot(self, now=False)
+        if core.s % self.telemetry_every == 0:
+            self.out.status(telemetry(self))
+        self._next_boundary()
+
+    def _restore(self) -> None:
+        self.restored_from = restore.load_into(self)
+        # a fresh session: publish only once the router has told it who subscribes
+        self.matched = self.link.matching()
+        if self.matched:
+            self._resume()
+        else:
+            self._to(Phase.RESTORING, self.clk.monotonic() + MATCH_TIMEOUT_S)
+
+    def _resume(self) -> None:
+        core = self.core
+        self.out.record(core.fresh_record())
+        core.control()
+        self.book.restarts.append({"checkpoint_step": self.restored_from, "resumed_step": core.s,
+                                   "wall": self.clk.time()})
+        self._run()
+
+    # ---- items --------------------------------------------------------------------
+    def _take_signal(self, item: Item) -> None:
+        self._stop()
+
+    def _take_event(self, item: Item, fetched: bool = False) -> None:
+        ev = self.inbox.event(item.agent, item.data, fetched)
+        if ev is None:
+            return
+        if self.missing_initial and ev.step == 0:
+            self.core.receive_initial(ev.record())
+            self.missing_initial.discard(item.agent)
+            if self.phase is Phase.INITIAL:
+                self._initial_held()
+            return
+        self.core.receive(ev.record())
+        self.book.recv_wall.append((ev.agent, ev.seq, self.clk.time()))
+
+    def _take_relay(self, item: Item) -> None:
+        msg = self.inbox.other(item.agent, item.data, Relay)
+        if msg is None:
+            return
+        self.relays.append(msg.message())
+        if self.phase is Phase.RELAYING:
+            self._relaying()
+
+    def _take_control(self, item: Item) -> None:
+        msg = self.inbox.other(None, item.data, Control)
+        if msg is None:
+            return
+        if msg.kind == "stop":
+            self._stop()
+        elif msg.kind != AWAITS.get(self.phase):
+            self.ignored_controls += 1  # well formed, but not what this phase waits for
+        elif msg.kind == "handshake":
+            self._on_handshake(msg.body.hash)
+        else:
+            self._on_start(msg.body.t0, msg.body.scale)
+
+    def _take_query(self, item: Item) -> None:
+        query = item.data
+        try:
+            first = query.first()
+        except ValueError as exc:
+            self.inbox.count("query")
+            query.answer([], str(exc))
+            return
+        query.answer(self.out.sent_log.since(first))
+
+    def _take_alive(self, item: Item) -> None:
+        back = self.watch.on_agent(*item.data)
+        if back is not None:
+            # back after an outage (router restart, agent restart): anything newer was lost
+            self.refetch.ask(back, self.inbox.last_seq.get(back, -1) + 1)
+
+    def _take_supervisor(self, item: Item) -> None:
+        here = item.data[1]
+        self.watch.on_supervisor(here)
+        self.say("supervisor " + ("here" if here else "gone: stopping after "
+                                  f"{self.opts.supervisor_grace:g} s unless it comes back"))
+
+    def _take_router(self, item: Item) -> None:
+        self.say("router " + ("here" if item.data[1] else "lost: waiting for it to come back"))
+
+    def _take_matching(self, item: Item) -> None:
+        self.matched = item.data
+        if self.matched and self.phase is Phase.RESTORING:
+            self._resume()
+
+    def _take_fetched(self, item: Item) -> None:
+        self._take_event(item, fetched=True)
+
+    def _take_fetch_done(self, item: Item) -> None:
+        self.refetch.done(item.agent)
+
+    _take = {"signal": _take_signal, "event": _take_event, "relay": _take_relay,
+             "control": _take_control, "query": _take_query, "alive": _take_alive,
+             "supervisor": _take_supervisor, "router": _take_router, "matching": _take_matching,
+             "fetched": _take_fetched, "fetch_done": _take_fetch_done}
+
+    # ---- helpers ------------------------------------------------------------------
+    def now(self) -> float:
+        """This agent's wall clock (with the injected offset of tests)."""
+        return self.clk.time() + self.opts.clock_offset
+
+    def _ready(self) -> Ready:
+        return Ready(socket.gethostname(), os.getpid(), self.hash)
+
+    def _clock_reply(self) -> bytes:
+        """Called by the link on the query's arrival (its own thread): read the clock now."""
+        return encode(Status(self.run, self.id, ClockReply(self.now(), socket.gethostname(),
+                                                           os.getpid())))
+
+    def _checkpoint_before_send(self) -> None:
+        if self.ckpt is not None and self.t0:
+            # on disk before it is sent: a restarted agent must never reuse its sequence number
+            restore.snapshot(self, now=True)
+
+    def _refetch(self) -> None:
+        for j in self.neighbours:
+            first = self.inbox.first_missing(j)
+            if first is not None:
+                self.refetch.ask(j, first)
+
+    def close(self) -> None:
+        """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""
+        self.link.close()
