@@ -36,10 +36,10 @@ class RealTimeClock:
     max_lag: float = 0.0
     overrun_steps: list[int] = field(default_factory=list)
     wall: Callable[[], float] = time.time
+    step_wall: float = field(init=False)  # wall seconds per step
 
-    @property
-    def step_wall(self) -> float:
-        return self.h / self.scale
+    def __post_init__(self) -> None:
+        self.step_wall = self.h / self.scale
 
     def now(self) -> float:
         return self.wall() + self.offset
@@ -51,9 +51,10 @@ class RealTimeClock:
         """Wall seconds until the deadline of ``step`` (negative once it has passed)."""
         return self.deadline(step) - self.now()
 
-    def mark(self, step: int) -> float:
-        """The boundary of ``step`` is handled now: count an overrun; return the lag (s)."""
-        lag = self.now() - self.deadline(step)
+    def mark(self, step: int, now: float | None = None) -> float:
+        """The boundary of ``step`` is handled now (``now``: :meth:`now` read by the caller):
+        count an overrun; return the lag (s)."""
+        lag = (self.now() if now is None else now) - (self.t0 + step * self.step_wall)
         if lag > self.step_wall:
             self.overruns += 1
             if len(self.overrun_steps) < MAX_OVERRUN_STEPS:

@@ -1,18 +1,27 @@
-"""The real driver of an agent runtime: block on the inbound queue until its next deadline.
+"""The real driver of an agent runtime: it waits, the runtime (agent/runtime.py) never does.
 
-Nothing here polls: :meth:`agent.inbound.Inbound.get` blocks until an item arrives or the
-runtime's next deadline passes, so a waiting agent costs nothing and a record is taken the
-moment it arrives. The collector is off while the runtime runs its steps (nothing in the
-loop makes reference cycles: a collector pause would only cost deadlines).
+Waiting phases block on the inbound queue until an item arrives or the runtime's next
+deadline passes (:meth:`agent.inbound.Inbound.get`): a waiting agent costs nothing and a
+control message is acted on the moment it arrives. The real-time loop sleeps to its next
+boundary and then takes everything that arrived meanwhile: a record is applied at its due
+boundary anyway (its arrival is stamped by the transport's handler), and a timed wait on a
+lock or a queue costs 15-20 us of CPU more per wake-up than ``time.sleep`` here (README,
+performance). A sleep lasts at most :data:`MAX_SLEEP_S`, so that a stop (message or signal)
+is read within it whatever the step length. The collector is off while the runtime runs its
+steps (nothing in the loop makes reference cycles: a collector pause would only cost
+deadlines).
 """
 
 from __future__ import annotations
 
 import gc
+import time
 
 from agent.inbound import Inbound
 from agent.phase import Phase
 from agent.runtime import AgentRuntime
+
+MAX_SLEEP_S = 0.05
 
 
 def drive(rt: AgentRuntime, inbound: Inbound) -> None:
@@ -21,14 +30,29 @@ def drive(rt: AgentRuntime, inbound: Inbound) -> None:
     collecting = True
     try:
         while rt.phase is not Phase.STOPPED:
+            if rt.phase is Phase.RUNNING:
+                if collecting:
+                    gc.collect()
+                    gc.disable()
+                    collecting = False
+                _running(rt, inbound)
+                continue
             item = inbound.get(rt.next_deadline())
             if item is not None:
                 rt.take(item)
             else:
                 rt.on_time(rt.clk.monotonic())
-            if collecting and rt.phase is Phase.RUNNING:
-                gc.collect()
-                gc.disable()
-                collecting = False
     finally:
         gc.enable()
+
+
+def _running(rt: AgentRuntime, inbound: Inbound) -> None:
+    """Boundaries: sleep to the next deadline, take what arrived, act on the time."""
+    monotonic, q, take = rt.clk.monotonic, inbound.q, rt.take
+    while rt.phase is Phase.RUNNING:
+        left = rt.next_deadline() - monotonic()
+        if left > 0:
+            time.sleep(left if left < MAX_SLEEP_S else MAX_SLEEP_S)
+        while not q.empty():
+            take(q.get_nowait())
+        rt.on_time(monotonic())

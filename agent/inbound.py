@@ -16,11 +16,13 @@ from typing import Any, NamedTuple
 
 class Item(NamedTuple):
     """What arrived: ``tag`` (event, relay, control, query, alive, supervisor, matching,
-    signal), the agent it concerns (or None) and the data (bytes, a query, a flag)."""
+    signal), the agent it concerns (or None), the data (bytes, a query, a flag) and, for a
+    record, the wall time it entered this process (stamped in the link's handler)."""
 
     tag: str
     agent: int | None
     data: Any
+    at: float = 0.0
 
 
 class Inbound:
@@ -29,8 +31,8 @@ class Inbound:
     def __init__(self) -> None:
         self.q: queue.SimpleQueue[Item] = queue.SimpleQueue()
 
-    def put(self, tag: str, agent: int | None = None, data: Any = None) -> None:
-        self.q.put(Item(tag, agent, data))
+    def put(self, tag: str, agent: int | None = None, data: Any = None, at: float = 0.0) -> None:
+        self.q.put(Item(tag, agent, data, at))
 
     def get(self, until: float | None) -> Item | None:
         """The next item, waiting at most until monotonic time ``until`` (None: no limit)."""

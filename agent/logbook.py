@@ -20,7 +20,7 @@ class Logbook:
         self.x_log = np.zeros((steps + 1, core.n))
         self.x_log[0] = core.x
         self.e_log = np.zeros(steps + 1)
-        self.recv_wall: list[tuple[int, int, float]] = []
+        self.recv_wall: list[tuple[int, int, float, float]] = []  # agent, seq, arrived, taken
         self.restarts: list[dict] = []
         self.ckpt_s: list[float] = []
 

@@ -51,8 +51,8 @@ class MemoryInbound:
     def __init__(self) -> None:
         self.items: deque[Item] = deque()
 
-    def put(self, tag: str, agent: int | None = None, data: Any = None) -> None:
-        self.items.append(Item(tag, agent, data))
+    def put(self, tag: str, agent: int | None = None, data: Any = None, at: float = 0.0) -> None:
+        self.items.append(Item(tag, agent, data, at))
 
 
 class MemoryQuery:
@@ -163,10 +163,10 @@ class MemoryNet:
         self._deliver(sender, topic, payload)
 
     def _deliver(self, sender: int, topic: str, payload: bytes) -> None:
-        tag = "event" if topic == "event" else "relay"
+        tag, at = ("event", self.clock.time()) if topic == "event" else ("relay", 0.0)
         for k in self.sc.graph.out_neighbours(sender - 1):
             if k + 1 in self.inbound:
-                self.inbound[k + 1].put(tag, sender, payload)
+                self.inbound[k + 1].put(tag, sender, payload, at)
 
     def control(self, body: Any) -> None:
         """The supervisor's control message to every agent."""

@@ -72,6 +72,7 @@ class AgentRuntime:
         self.hash = fingerprint(scenario)
         self.phase = Phase.RESTORING if opts.restore else Phase.HANDSHAKE
         self.due: float | None = None  # monotonic deadline of the phase (step, grace, timeout)
+        self.gone: float | None = None  # when the supervisor will have been gone its grace
         self.stopping = self.supervisor_lost = self.matched = False
         self.neighbours = [j + 1 for j in self.core.in_nb]
         self.missing_initial = set(self.neighbours)
@@ -83,6 +84,7 @@ class AgentRuntime:
         self.ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
             checkpoint.path_for(Path(opts.checkpoint_dir), self.id))
         self.t0 = self.scale = 0.0
+        self.S = scenario.run.steps
         self.telemetry_every = opts.telemetry_every
         self.ignored_controls = 0
         self.relays: list = []
@@ -102,14 +104,14 @@ class AgentRuntime:
         """Monotonic time of the next :meth:`on_time` (None: only an item can move it)."""
         if self.phase is Phase.STOPPED:
             return None
-        gone = self.watch.supervisor_deadline(self.opts.supervisor_grace)
+        gone = self.gone
         if gone is None or self.due is None:
             return self.due if gone is None else gone
         return min(gone, self.due)
 
     def on_time(self, now: float) -> None:
         """Time is ``now`` (monotonic): act on every deadline that has come."""
-        gone = self.watch.supervisor_deadline(self.opts.supervisor_grace)
+        gone = self.gone
         if gone is not None and now >= gone and self.phase is not Phase.STOPPED:
             self.supervisor_lost = self.stopping = True
             self._end()
@@ -202,17 +204,23 @@ class AgentRuntime:
                                    math.ceil(TELEMETRY_PERIOD_S / clock.step_wall - 1e-9))
         self._next_boundary()
 
-    def _next_boundary(self) -> None:
-        if self.core.s >= self.sc.run.steps:
+    def _next_boundary(self, mono: float | None = None, wall: float | None = None) -> None:
+        """Wait for the next boundary; ``mono`` and ``wall``: one instant on both clocks."""
+        s = self.core.s
+        if s >= self.S:
             self._end()
             return
-        self._to(Phase.RUNNING, self.clk.monotonic() + self.clock.ahead(self.core.s + 1))
+        if mono is None:
+            mono, wall = self.clk.monotonic(), self.now()
+        self.phase = Phase.RUNNING
+        self.due = mono + (self.clock.t0 + (s + 1) * self.clock.step_wall) - wall
 
     def _step(self) -> None:
         """One boundary: records were taken as they arrived, the core queued them."""
-        core = self.core
-        self.clock.mark(core.s + 1)
-        self._refetch()
+        core, mono, wall = self.core, self.clk.monotonic(), self.now()
+        self.clock.mark(core.s + 1, wall)
+        if self.inbox.missing:
+            self._refetch()
         rec = core.advance()
         if rec is not None:
             self.out.record(rec)
@@ -222,7 +230,7 @@ class AgentRuntime:
             restore.snapshot(self, now=False)
         if core.s % self.telemetry_every == 0:
             self.out.status(telemetry(self))
-        self._next_boundary()
+        self._next_boundary(mono, wall)
 
     def _restore(self) -> None:
         self.restored_from = restore.load_into(self)
@@ -256,7 +264,8 @@ class AgentRuntime:
                 self._initial_held()
             return
         self.core.receive(ev.record())
-        self.book.recv_wall.append((ev.agent, ev.seq, self.clk.time()))
+        taken = self.clk.time()
+        self.book.recv_wall.append((ev.agent, ev.seq, item.at or taken, taken))
 
     def _take_relay(self, item: Item) -> None:
         msg = self.inbox.other(item.agent, item.data, Relay)
@@ -298,6 +307,7 @@ class AgentRuntime:
     def _take_supervisor(self, item: Item) -> None:
         here = item.data[1]
         self.watch.on_supervisor(here)
+        self.gone = self.watch.supervisor_deadline(self.opts.supervisor_grace)
         self.say("supervisor " + ("here" if here else "gone: stopping after "
                                   f"{self.opts.supervisor_grace:g} s unless it comes back"))
 
@@ -339,10 +349,10 @@ class AgentRuntime:
             restore.snapshot(self, now=True)
 
     def _refetch(self) -> None:
-        for j in self.neighbours:
-            first = self.inbox.first_missing(j)
-            if first is not None:
-                self.refetch.ask(j, first)
+        # sequence numbers known lost, by in-neighbour (most steps: every set empty)
+        for j, missing in self.inbox.missing.items():
+            if missing:
+                self.refetch.ask(j, min(missing))
 
     def close(self) -> None:
         """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""

@@ -157,7 +157,7 @@ SPECS: dict[type, dict[str, f.Check]] = {
         "max_lag": f.real(),
         "overrun_steps": f.sequence(f.integer(0, f.steps), max_size=lambda lim: MAX_OVERRUN_STEPS),
         "pub_wall": f.vector(max_size=f.per_step(2)),
-        "recv_wall": f.sequence(f.row(f.integer(1, _agents), f.integer(), f.real()),
+        "recv_wall": f.sequence(f.row(f.integer(1, _agents), f.integer(), f.real(), f.real()),
                                 max_size=lambda lim: None if lim.steps is None or lim.N is None
                                 else 2 * lim.N * (lim.steps + 1)),
         "scale": f.optional(f.real(positive=True)),

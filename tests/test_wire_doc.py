@@ -155,7 +155,8 @@ class Listener:
             raise Bad("summary: sent")
         vector(d["pub_wall"], max_size=2 * (self.S + 1))
         for row in d["recv_wall"]:
-            if not (len(row) == 3 and is_int(row[0], 1, self.N) and is_int(row[1]) and is_real(row[2])):
+            if not (len(row) == 4 and is_int(row[0], 1, self.N) and is_int(row[1])
+                    and is_real(row[2]) and is_real(row[3])):
                 raise Bad("summary: recv_wall")
         if not (d["scale"] is None or (is_real(d["scale"]) and d["scale"] > 0)):
             raise Bad("summary: scale")

@@ -27,7 +27,7 @@ def valid_bodies(now: float | None = None) -> list:
         Summary(**COUNTERS, event_steps=[2], x=[0.5, -0.25] * 4, e=[0.0, 0.1, 0.2, 0.3],
                 restarts=[], checkpoint_s=[0.001], sent={"events": 2, "event_bytes": 300,
                                                          "handshake": 1, "handshake_bytes": 100},
-                max_lag=0.0005, overrun_steps=[], pub_wall=[now], recv_wall=[[2, 0, now]],
+                max_lag=0.0005, overrun_steps=[], pub_wall=[now], recv_wall=[[2, 0, now, now]],
                 scale=4.0),
         Handshake("0123456789abcdef"),
         Start(now + 0.5, 4.0),

@@ -7,6 +7,7 @@ Every callback here only converts and queues (one session thread runs them all).
 
 from __future__ import annotations
 
+import time
 from typing import Any, Callable
 
 import zenoh
@@ -54,8 +55,8 @@ class AgentLink:
     Parameters
     ----------
     put : callable
-        ``put(tag, agent, data)`` of the agent's inbound queue; items: ``event``/``relay``
-        (bytes, from in-neighbour ``agent``), ``control`` (bytes), ``query``
+        ``put(tag, agent, data[, at])`` of the agent's inbound queue; items: ``event``/``relay``
+        (bytes, from in-neighbour ``agent``; a record with its arrival wall time ``at``), ``control`` (bytes), ``query``
         (:class:`LatestQuery`), ``alive``/``supervisor``/``router`` ((key, is_put)), ``matching`` (bool),
         ``fetched`` (bytes from ``agent``), ``fetch_done`` (``agent``'s query is over).
     clock_reply : callable
@@ -69,9 +70,12 @@ class AgentLink:
         key = lambda topic, j=agent: keys.agent_key(run, j, topic)  # noqa: E731
         handler = lambda tag, j=None, convert=_payload: (  # noqa: E731
             lambda obj: put(tag, j, convert(obj)))
+        # a record's arrival is stamped here, where it enters the process (bench/latency.py)
+        stamped = lambda j: (  # noqa: E731
+            lambda sample: put("event", j, sample.payload.to_bytes(), time.time()))
         self.pubs = {t: session.declare_publisher(key(t), **BLOCK) for t in ("event", "handshake", "status")}
         self.decl: list[Any] = [
-            *(session.declare_subscriber(key("event", j), handler("event", j)) for j in neighbours),
+            *(session.declare_subscriber(key("event", j), stamped(j)) for j in neighbours),
             *(session.declare_subscriber(key("handshake", j), handler("relay", j)) for j in neighbours),
             session.declare_subscriber(keys.control_key(run), handler("control")),
             session.declare_queryable(key("latest"), handler(
@@ -103,7 +107,7 @@ class AgentLink:
         key = keys.agent_key(self.run, agent, "latest")
         selector = key if first is None else f"{key}?from={first}"
         self.s.get(selector, zenoh.handlers.Callback(
-            lambda reply: self.put("fetched", agent, reply.ok.payload.to_bytes())
+            lambda reply: self.put("fetched", agent, reply.ok.payload.to_bytes(), time.time())
             if reply.ok is not None else None,
             lambda: self.put("fetch_done", agent, None)),
             timeout=FETCH_TIMEOUT_S, consolidation=zenoh.ConsolidationMode.NONE)
