@@ -40,7 +40,9 @@ def parse(argv: list[str]) -> tuple[zenoh.Config, Scenario, AgentOptions]:
     p.add_argument("--run", type=run_id, required=True, help="run id given by the supervisor")
     p.add_argument("--rule", choices=RULES)
     p.add_argument("--init", choices=INITS)
-    p.add_argument("--telemetry-every", type=integer(1), default=5, metavar="STEPS")
+    p.add_argument("--telemetry-every", type=integer(1), default=5, metavar="STEPS",
+                   help="at least STEPS steps between two telemetry messages, and at most "
+                        "10 a second of wall time whatever the scale")
     p.add_argument("--clock-offset", type=number(), default=0.0, metavar="SECONDS",
                    help="pretend this host's clock is off by SECONDS (tests)")
     p.add_argument("--stop-grace", type=number(minimum=0), default=10.0, metavar="SECONDS",

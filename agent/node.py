@@ -16,18 +16,8 @@ __all__ = ["AgentNode", "AgentOptions"]
 
 
 class AgentNode:
-    """The runtime of one agent, its queue and its signal handlers.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario with the rule and init the supervisor asked for.
-    opts : AgentOptions
-        Id, run id, telemetry rate, clock offset.
-    connect : callable
-        ``connect(put, clock_reply, neighbours)``: the link (``transport.agent.AgentLink``)
-        that feeds ``put`` and publishes.
-    """
+    """The runtime of one agent (its parameters: :class:`agent.runtime.AgentRuntime`), on
+    its own blocking queue, with SIGTERM and SIGINT as stops."""
 
     def __init__(self, scenario: Scenario, opts: AgentOptions, connect: Connect,
                  clock: Clock = SYSTEM, inbound: Inbound | None = None) -> None:

@@ -39,8 +39,8 @@ class Publisher:
         payload = encode(Event.of(self.run, rec))
         self.sent_log.add(rec.seq, payload)
         self.before_record()
+        self.pub_wall.append(self.wall())  # the instant it is handed to the transport
         self.link.publish("event", payload)
-        self.pub_wall.append(self.wall())
         self.sent["events"] += 1
         self.sent["event_bytes"] += len(payload)
 

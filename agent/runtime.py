@@ -37,6 +37,15 @@ Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
 # telemetry at most this often on the wall clock, whatever the scale (--telemetry-every is
 # the least number of steps between two)
 TELEMETRY_PERIOD_S = 0.1
+# agent i takes its boundaries (i - 1) / N of this fraction of a step after the deadline, so
+# that N agents do not all wake at the same instant; a record made at step s is needed at
+# s + 1, so a spread below half a step changes no result (records still have 3/4 of a step)
+PHASE_SPREAD = 0.25
+
+
+def phase_offset(agent: int, N: int) -> float:
+    """Agent ``agent``'s fixed phase within the step, as a fraction of a step in [0, 1/4)."""
+    return PHASE_SPREAD * (agent - 1) / N
 
 
 class AgentRuntime:
@@ -89,6 +98,7 @@ class AgentRuntime:
         self.ignored_controls = 0
         self.relays: list = []
         self.hs: Handshake | None = None
+        self.offset = 0.0  # wall seconds after each deadline it takes its boundary (phase_offset)
         self.restored_from = 0  # the step of the checkpoint a restored agent resumed from
         # the link's callbacks only queue; the driver hands each item to take()
         self.link = connect(put, self._clock_reply, self.neighbours)
@@ -202,6 +212,7 @@ class AgentRuntime:
                                            wall=self.clk.time, **self.clock_before)
         self.telemetry_every = max(self.opts.telemetry_every,
                                    math.ceil(TELEMETRY_PERIOD_S / clock.step_wall - 1e-9))
+        self.offset = phase_offset(self.id, self.model.N) * clock.step_wall
         self._next_boundary()
 
     def _next_boundary(self, mono: float | None = None, wall: float | None = None) -> None:
@@ -213,12 +224,12 @@ class AgentRuntime:
         if mono is None:
             mono, wall = self.clk.monotonic(), self.now()
         self.phase = Phase.RUNNING
-        self.due = mono + (self.clock.t0 + (s + 1) * self.clock.step_wall) - wall
+        self.due = mono + (self.clock.t0 + (s + 1) * self.clock.step_wall + self.offset) - wall
 
     def _step(self) -> None:
         """One boundary: records were taken as they arrived, the core queued them."""
         core, mono, wall = self.core, self.clk.monotonic(), self.now()
-        self.clock.mark(core.s + 1, wall)
+        self.clock.mark(core.s + 1, wall - self.offset)  # lag behind its own phase
         if self.inbox.missing:
             self._refetch()
         rec = core.advance()

@@ -3,13 +3,16 @@
 Usage: python bench/latency.py [--scale 4] [--T 5] [--pings 2000]
 
 1. ``etcnet run`` of the paper's example under the ``periodic`` rule (every agent
-   publishes every step): for every record, the wall time from the sender's
-   ``put`` to the moment the receiver drains it at its next step boundary and
-   hands it to the core (publish -> applied). That is bounded by one step of
-   wall time by design: records are used at the boundary after their stamp.
+   publishes every step): for every record, the wall time from the moment the sender
+   hands it to Zenoh to the moment it enters the receiving process (stamped in the
+   transport's subscriber handler: publish -> arrival), and from there to the moment
+   the receiver takes it at its next step boundary (arrival -> taken, applied at that
+   boundary). The second is bounded by one step of wall time by design: records are
+   used at the boundary after their stamp.
 2. A bare ping-pong between two client processes through a Python router, the
    same topology as the agents: one-way = round trip / 2.
-Both run here, one after the other in the same invocation; the ratio is printed.
+Both run here, one after the other in the same invocation; publish -> arrival is compared
+with the bare one-way (the ratio of the medians).
 """
 
 from __future__ import annotations
@@ -37,7 +40,8 @@ def conf(mode: str, connect=(), listen=()) -> zenoh.Config:
     return c
 
 
-def etcnet_latency(scale: float, T: float) -> np.ndarray:
+def etcnet_latency(scale: float, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Publish -> arrival and arrival -> taken of every record of a run, in seconds."""
     with tempfile.TemporaryDirectory() as tmp:
         sc = Path(tmp) / "paper.toml"
         sc.write_text((REPO / "scenarios" / "paper.toml").read_text().replace("T = 20.0", f"T = {T}"))
@@ -45,13 +49,14 @@ def etcnet_latency(scale: float, T: float) -> np.ndarray:
         subprocess.run([sys.executable, "-m", "supervisor", "run", str(sc), "--rule", "periodic",
                         "--scale", str(scale), "--out", str(out)], check=True, capture_output=True)
         s = {int(k): v for k, v in _summaries(out).items()}
-    lat = []
-    for i, si in s.items():
-        for sender, seq, wall in si["recv_wall"]:
+    arrival, taken = [], []
+    for si in s.values():
+        for sender, seq, arrived, took in si["recv_wall"]:
             pub = s[sender]["pub_wall"]
             if seq < len(pub):
-                lat.append(wall - pub[seq])
-    return np.array(lat)
+                arrival.append(arrived - pub[seq])
+                taken.append(took - arrived)
+    return np.array(arrival), np.array(taken)
 
 
 def _summaries(out: Path) -> dict:
@@ -121,15 +126,15 @@ def main() -> None:
         return pong(a.endpoint, "bench")
     if a.role == "ping":
         return ping(a.endpoint, "bench", a.pings)
-    ours = etcnet_latency(a.scale, a.T) * 1e3
+    arrival, taken = (v * 1e3 for v in etcnet_latency(a.scale, a.T))
     bare = bare_one_way(a.pings) * 1e3
     step_ms = 10.0 / a.scale
-    print(f"etcnet publish -> applied (periodic, scale {a.scale:g}, one step = {step_ms:.2f} ms wall, "
-          f"{ours.size} records): median {np.median(ours):.3f} ms, p99 {np.percentile(ours, 99):.3f} ms")
-    print(f"bare zenoh one-way via a Python router ({bare.size} pings, 160 B): median "
-          f"{np.median(bare):.3f} ms, p99 {np.percentile(bare, 99):.3f} ms")
-    print(f"ratio (median): {np.median(ours) / np.median(bare):.1f}x; etcnet's median is "
-          f"{np.median(ours) / step_ms:.0%} of a step: records wait for the next boundary by design")
+    ms = lambda v: f"median {np.median(v):.3f} ms, p99 {np.percentile(v, 99):.3f} ms"  # noqa: E731
+    print(f"etcnet publish -> arrival (periodic, scale {a.scale:g}, {arrival.size} records): {ms(arrival)}")
+    print(f"bare zenoh one-way via a Python router ({bare.size} pings, 160 B): {ms(bare)}")
+    print(f"ratio of the medians: {np.median(arrival) / np.median(bare):.2f}x")
+    print(f"etcnet arrival -> taken at the next boundary (one step = {step_ms:.2f} ms wall): "
+          f"{ms(taken)}; {np.median(taken) / step_ms:.0%} of a step, by design")
 
 
 if __name__ == "__main__":
