@@ -40,15 +40,27 @@ def scenario(N: int, T: float, rule: str, folder: Path):
 
 
 def runtime_us(sc) -> float:
-    """CPU us per agent-step of the runtimes' real-time phase."""
+    """CPU us per agent-step of the runtimes' real-time phase: inside their ``on_time`` and
+    ``take`` only (the discrete-event loop around them is the test harness, not the agent)."""
     net = MemoryNet(sc, "bench", stop_grace=0.0)
     net.control(Handshake(fingerprint(sc)))
     net.run(net.when(lambda rt: rt.phase is Phase.READY))
     net.control(Start(net.clock.time() + 0.1, 1.0))
     net.run(net.when(lambda rt: rt.phase is Phase.RUNNING))
-    began = time.process_time()
+    spent = [0.0]
+    for rt in net.runtimes.values():
+        for name in ("on_time", "take"):
+            setattr(rt, name, _timed(getattr(rt, name), spent))
     net.run(net.when(lambda rt: rt.phase is not Phase.RUNNING))
-    return (time.process_time() - began) / (sc.N * sc.run.steps) * 1e6
+    return spent[0] / (sc.N * sc.run.steps) * 1e6
+
+
+def _timed(method, spent: list[float]):
+    def timed(arg):
+        began = time.thread_time()
+        method(arg)
+        spent[0] += time.thread_time() - began
+    return timed
 
 
 def core_us(sc) -> float:
