@@ -54,6 +54,7 @@ class RunOptions:
     supervisor_grace: float = 5.0
     client: bool = False
     restart: bool = False
+    launcher: str = "fork"
 
 
 @dataclass
@@ -85,7 +86,7 @@ class Supervisor:
         self.s, self.sc, self.opts = session, sc, opts
         self.run = opts.run_id
         self.rec = Recorder(opts.out)
-        self.launcher = Launcher(opts.out / "agents")
+        self.launcher = Launcher(opts.out / "agents", opts.launcher)
         self.p = Progress()
         self.trace: str | None = None  # the traceback of an unexpected error, if one ended the run
         self.view = View(sc.N, sc.run.h, sc.run.T)

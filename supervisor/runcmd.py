@@ -15,6 +15,7 @@ from protocol.flags import integer, number, run_id
 from protocol.netconfig import SUPERVISOR_USER, tls
 from protocol.scenario import INITS, RULES
 from protocol import keys
+from supervisor.launcher import LAUNCHERS
 from supervisor.foxglove_live import add_foxglove_flag, start_live
 from supervisor.outputs import fresh_folder
 from supervisor.endings import ENDINGS, Signals
@@ -48,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
     p.add_argument("--restart", action="store_true",
                    help="agents checkpoint; one that dies is started again from its checkpoint")
+    p.add_argument("--launcher", choices=LAUNCHERS, default="fork",
+                   help="fork: agents forked from one warm interpreter (agent/forkserver.py, "
+                        "default); subprocess: a fresh python per agent")
     p.add_argument("--supervisor-grace", type=number(above=0), default=5.0, metavar="SECONDS",
                    help="agents stop if this supervisor's liveliness is gone this long")
     p.add_argument("--secure", nargs="?", const="", metavar="DIR",
@@ -113,7 +117,7 @@ def main(args: argparse.Namespace) -> int:
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
                       endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
                       secrets=creds, supervisor_grace=args.supervisor_grace,
-                      client=mode == "client", restart=args.restart,
+                      client=mode == "client", restart=args.restart, launcher=args.launcher,
                       join_timeout=args.join_timeout or max(60.0, float(sc.N)))
     zenoh.init_log_from_env_or("error")
     with open_session(conf, args.connect, lambda line: print(f"etcnet run: {line}", flush=True)) as session:

@@ -1,0 +1,70 @@
+"""The agent's command line: flags, checks and options, without Zenoh.
+
+A fork server (agent/forkserver.py) reads it before it forks, and no Zenoh may be loaded there;
+``python -m agent`` (agent/__main__.py) turns the result into a session configuration.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Callable
+
+from agent import checkpoint
+from agent.node import AgentOptions
+from protocol.flags import OneLineParser, add_zenoh_flags, integer, number, run_id
+from protocol.scenario import INITS, RULES, Scenario, load
+
+# path -> scenario: ``load`` itself, or a cache of it (agent/forkserver.py)
+Loader = Callable[[str], Scenario]
+
+
+def parser() -> OneLineParser:
+    """The flags of ``etcnet agent`` / ``python -m agent``."""
+    p = OneLineParser(prog="etcnet agent", description="one agent process of an etcnet run")
+    p.add_argument("scenario")
+    p.add_argument("--id", type=integer(1), required=True, help="1-based agent id")
+    p.add_argument("--run", type=run_id, required=True, help="run id given by the supervisor")
+    p.add_argument("--rule", choices=RULES)
+    p.add_argument("--init", choices=INITS)
+    p.add_argument("--telemetry-every", type=integer(1), default=5, metavar="STEPS")
+    p.add_argument("--clock-offset", type=number(), default=0.0, metavar="SECONDS",
+                   help="pretend this host's clock is off by SECONDS (tests)")
+    p.add_argument("--stop-grace", type=number(minimum=0), default=10.0, metavar="SECONDS",
+                   help="after the summary, wait this long for the supervisor's stop")
+    p.add_argument("--supervisor-grace", type=number(above=0), default=5.0, metavar="SECONDS",
+                   help="stop if the supervisor's liveliness token stays gone this long")
+    p.add_argument("--checkpoint", metavar="DIR", help="write atomic checkpoints to DIR")
+    p.add_argument("--restore", action="store_true",
+                   help="resume from the checkpoint in --checkpoint DIR (after a crash)")
+    p.add_argument("--resume", action="store_true",
+                   help="restore by itself when --checkpoint DIR holds a checkpoint of this run "
+                        "that is not over (an agent started again by Docker's restart policy)")
+    p.add_argument("--parent", type=integer(1), metavar="PID",
+                   help="stop when this process (the supervisor that launched us) is gone")
+    p.add_argument("--credentials", metavar="FILE", help="'user:password' file of a secure router")
+    add_zenoh_flags(p)
+    return p
+
+
+def options(argv: list[str], loader: Loader = load) -> tuple[argparse.Namespace, Scenario, AgentOptions]:
+    """The parsed flags, the scenario under the asked rule and init, the agent's options.
+
+    A usage error exits 2 with one line (argparse); a bad scenario raises its EtcnetError.
+    """
+    p = parser()
+    a = p.parse_args(argv)
+    sc = loader(a.scenario)
+    sc = sc.with_rule(a.rule) if a.rule else sc
+    sc = sc.replace(init=a.init) if a.init else sc
+    if not 1 <= a.id <= sc.N:
+        p.error(f"--id: expected 1..{sc.N}, found {a.id}")
+    if not a.connect and not a.config:
+        p.error("-e/--connect: expected the router's endpoint, e.g. -e tcp/10.0.0.1:7447")
+    for flag, given in (("--restore", a.restore), ("--resume", a.resume)):
+        if given and not a.checkpoint:
+            p.error(f"{flag}: expected --checkpoint DIR too")
+    restore = a.restore or (a.resume and checkpoint.resumable(Path(a.checkpoint), a.id, a.run, sc.run.T))
+    opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
+                        a.supervisor_grace, a.checkpoint, restore, tuple(a.connect))
+    return a, sc, opts
