@@ -34,8 +34,9 @@ import sys  # noqa: E402
 import traceback  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
-from agent.args import parser  # noqa: E402
+from agent.args import options  # noqa: E402
 from protocol import forkwire  # noqa: E402
+from protocol.model import prebuild  # noqa: E402
 from protocol.scenario import Scenario, load  # noqa: E402
 
 # what every agent imports but Zenoh: loaded here once, shared by every child (copy on write)
@@ -57,13 +58,15 @@ class Scenarios:
         return self._loaded[key]
 
     def warm(self, argv: list[str]) -> None:
-        """Load the scenario of an agent's command line now, so that its child finds it loaded.
+        """Load the scenario of an agent's command line and build its model now, before the
+        fork, so that the child finds both done (protocol/model.py ``prebuild``).
 
         A command line or scenario with an error is left to the child, which says so in its log.
         """
         try:
             with contextlib.redirect_stderr(io.StringIO()):
-                self.load(parser().parse_args(argv).scenario)
+                _a, sc, _opts = options(argv, self.load)
+            prebuild(sc)
         except (SystemExit, Exception):  # noqa: BLE001  (the child reports it)
             pass
 
@@ -147,20 +150,33 @@ class Server:
         sys.stdout.flush()
         sys.stderr.flush()
         gc.freeze()  # what the server holds is never scanned in a child: fewer copied pages
+        grouped_r, grouped_w = os.pipe()
         try:
             pid = os.fork()
         except OSError as exc:
+            os.close(grouped_r)
+            os.close(grouped_w)
             self.reply(forkwire.failed(agent, f"fork: {exc.strerror}"))
             return
         if pid == 0:
-            self.child(argv, log)
+            os.close(grouped_r)
+            self.child(argv, log, grouped_w)
+        os.close(grouped_w)
+        # answer once the child is its own process group: a signal to the group at once
+        # must reach it (EOF: the child closed its end after setsid, or died)
+        os.read(grouped_r, 1)
+        os.close(grouped_r)
         self.reply(forkwire.spawned(agent, pid))
 
-    def child(self, argv: list[str], log: str) -> NoReturn:
-        """The agent process: its own session, its log, the server's fds closed; never returns."""
+    def child(self, argv: list[str], log: str, grouped: int) -> NoReturn:
+        """The agent process: its own session, its log, the server's fds closed; never returns.
+
+        ``grouped`` is closed once the child leads its own session (the server waits for it).
+        """
         code = 1
         try:
             os.setsid()
+            os.close(grouped)
             signal.set_wakeup_fd(-1)
             signal.signal(signal.SIGCHLD, signal.SIG_DFL)
             for fd in (self.reply_fd, self.wake_r, self.wake_w):

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from protocol.design import resolve_gain
+from protocol.fingerprint import fingerprint
 from protocol.matrices import m_matrix, omega, zoh
 from protocol.network import NetworkMap
 from protocol.scenario import Scenario
@@ -30,6 +31,18 @@ ZOH_RULES = ("predictor-zoh", "predictor-rebase")
 REBASE_RULES = ("predictor-rebase",)
 
 
+# models built ahead, by fingerprint: filled only by prebuild() (agent/forkserver.py)
+_PREBUILT: dict[str, "Model"] = {}
+
+
+def prebuild(scenario: Scenario) -> None:
+    """Build ``scenario``'s model now: every later ``Model`` of a scenario with the same
+    fingerprint in this process, or in a process forked from it, starts from its matrices."""
+    key = fingerprint(scenario)
+    if key not in _PREBUILT:
+        _PREBUILT[key] = Model(scenario)
+
+
 class Model:
     """Matrices one scenario needs, computed once per agent and cached.
 
@@ -40,6 +53,11 @@ class Model:
     """
 
     def __init__(self, scenario: Scenario) -> None:
+        built = _PREBUILT.get(fingerprint(scenario)) if _PREBUILT else None
+        if built is not None:
+            # the same matrices, computed once before this process was forked; own lazy caches
+            self.__dict__.update(built.__dict__, _record={}, _theta={}, _threshold={})
+            return
         with one_blas_thread():
             self._build(scenario)
 
