@@ -7,7 +7,8 @@ Two ways to start an agent (``etcnet run --launcher``):
   costs a few tens of ms of CPU instead of about half a second (bench/start.py).
 - ``subprocess``: each agent is a fresh ``python -m agent`` interpreter.
 
-Either way each agent is its own session and process group, logs to ``agent-<i>.log`` and
+Either way each agent is its own session and process group, logs to ``agents/agent-<i>.log``
+(the fork server to ``forkserver.log`` in the run folder) and
 stops when the supervisor is gone; the supervisor never forks itself (its Zenoh session is
 open).
 """
@@ -89,7 +90,8 @@ class Launcher:
         path = self.logs / f"agent-{agent}.log"
         if self.kind == "fork":
             if self.server is None:
-                self.server = ForkServer(self.logs / "forkserver.log")
+                # beside agents/, which holds one log per agent
+                self.server = ForkServer(self.logs.parent / "forkserver.log")
             self.procs[agent] = AgentProcess(agent, self.server.spawn(agent, argv, path.resolve()))
             return self.procs[agent]
         # append: a restarted agent keeps the log of the one that died

@@ -174,4 +174,4 @@ def test_subprocess_launcher_run_equals_reference(tmp_path):
                  timeout=LIMITS.run)
     assert res.returncode == 0, res.stdout + res.stderr
     assert_equal_to_reference(json.loads((out / "summary.json").read_text()))
-    assert not (out / "agents" / "forkserver.log").exists()
+    assert not (out / "forkserver.log").exists()
