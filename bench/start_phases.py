@@ -5,11 +5,12 @@ Usage: python bench/start_phases.py [--sizes 6,100,200] [--repeat 3]
 One agent of a scenario (the paper's for 6, random digraphs otherwise) against an ``etcnet
 router``, the CPU of each phase (``time.process_time``; the median of ``--repeat`` tries):
 
-- fresh: a new interpreter, as ``--launcher subprocess`` starts it;
+- fresh: a new interpreter, as ``--launcher subprocess`` starts it (its own start and this
+  script's import count as "interpreter");
 - forked: a child of a parent that imported what agent/forkserver.py imports and warmed the
   scenario and its model, as ``--launcher fork`` starts it.
 
-The phases: numpy, scipy.linalg, the other agent modules, zenoh with the transport, the command
+The phases: the interpreter, numpy, scipy.linalg, the other agent modules, zenoh with the transport, the command
 line with its scenario, the session's open, the node (model, core, declarations, token).
 """
 
@@ -29,13 +30,15 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-PHASES = ("numpy", "scipy.linalg", "agent modules", "zenoh + transport", "command line",
+PHASES = ("interpreter", "numpy", "scipy.linalg", "agent modules", "zenoh + transport", "command line",
           "session open", "node (model, core, token)")
 
 
 def phases(argv: list[str], loader=None) -> dict[str, float]:
     """Start one agent up to its liveliness token; CPU seconds of each phase."""
-    marks, last = {}, time.process_time()
+    # a fresh process has spent this much by now (a forked one starts at zero)
+    marks = {"interpreter": time.process_time()}
+    last = marks["interpreter"]
 
     def mark(name: str) -> None:
         nonlocal last
