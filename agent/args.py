@@ -41,7 +41,8 @@ def parser() -> OneLineParser:
                    help="restore by itself when --checkpoint DIR holds a checkpoint of this run "
                         "that is not over (an agent started again by Docker's restart policy)")
     p.add_argument("--parent", type=integer(1), metavar="PID",
-                   help="stop when this process (the supervisor that launched us) is gone")
+                   help="stop when this process (the supervisor that launched us) is gone; "
+                        "under its fork server, the server")
     p.add_argument("--credentials", metavar="FILE", help="'user:password' file of a secure router")
     add_zenoh_flags(p)
     return p
