@@ -244,23 +244,33 @@ def test_listener_from_the_document_decodes_every_message(tmp_path):
     endpoint, out = f"tcp/127.0.0.1:{port}", tmp_path / "run"
     listener = Listener(run, N, n, (N - 1) * n, S)  # paper.toml: rule predictor, theta carried
     q: queue.Queue = queue.Queue()
-    with open(tmp_path / "stdout.txt", "w") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
-                                 "--scale", "4", "--out", str(out), "--run-id", run, "-l", endpoint],
-                                cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+    # the run's router first, the listener on it, then the supervisor: the listener subscribes
+    # before step 3 (docs/wire.md section 5) however fast the agents start
+    router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", endpoint], cwd=REPO,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = None
+    try:
+        assert "listening" in router.stdout.readline()
+        session, decls = _listen(endpoint, run, q)
         try:
-            session, decls = _listen(endpoint, run, q)
-            try:
-                msgs, probe = _collect(q, listener, session)
-            finally:
-                for d in decls:
-                    d.undeclare()
-                session.close()
-            assert proc.wait(timeout=60) == 0, (tmp_path / "stdout.txt").read_text()
+            # a round trip through the router: it has taken the declarations sent before it
+            list(session.liveliness().get(f"etcnet/{run}/agent/*/alive", timeout=10))
+            with open(tmp_path / "stdout.txt", "w") as log:
+                proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run",
+                                         str(SCENARIOS / "paper.toml"), "--scale", "4", "--out", str(out),
+                                         "--run-id", run, "-e", endpoint],
+                                        cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+            msgs, probe = _collect(q, listener, session)
         finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+            for d in decls:
+                d.undeclare()
+            session.close()
+        assert proc.wait(timeout=60) == 0, (tmp_path / "stdout.txt").read_text()
+    finally:
+        for p in (proc, router):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
     s = json.loads((out / "summary.json").read_text())
     _check_against_summary(msgs, s, N)
     # the refetched records are the bytes published, and agent 1 counted the bad query
