@@ -17,28 +17,25 @@ and stops when the server is gone, as the server does when its ``--parent`` is g
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import importlib
+import io
 import os
+import select
+import signal
+import sys
+import traceback
+from typing import TYPE_CHECKING, NoReturn
 
-# before numpy loads: no BLAS threads to fork around; the agents compute on one thread anyway
-# (protocol/threads.py) and share two cores with a hundred others
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from protocol import forkwire
 
-import contextlib  # noqa: E402
-import gc  # noqa: E402
-import io  # noqa: E402
-import importlib  # noqa: E402
-import select  # noqa: E402
-import signal  # noqa: E402
-import sys  # noqa: E402
-import traceback  # noqa: E402
-from typing import NoReturn  # noqa: E402
+if TYPE_CHECKING:
+    from protocol.scenario import Scenario
 
-from agent.args import options  # noqa: E402
-from protocol import forkwire  # noqa: E402
-from protocol.model import prebuild  # noqa: E402
-from protocol.scenario import Scenario, load  # noqa: E402
-
+# no BLAS threads to fork around; the agents compute on one thread anyway (protocol/threads.py)
+# and share two cores with a hundred others. Set by main() before numpy loads.
+ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # what every agent imports but Zenoh: loaded here once, shared by every child (copy on write)
 PRELOAD = ("numpy", "scipy.linalg", "msgpack", "agent.node", "agent.checkpoint", "agent.orphan",
            "agent.clock", "protocol.core", "protocol.messages", "protocol.netconfig")
@@ -51,6 +48,8 @@ class Scenarios:
         self._loaded: dict[tuple, Scenario] = {}
 
     def load(self, path: str) -> Scenario:
+        from protocol.scenario import load
+
         st = os.stat(path)
         key = (os.path.realpath(path), st.st_size, st.st_mtime_ns, st.st_ino)
         if key not in self._loaded:
@@ -63,6 +62,9 @@ class Scenarios:
 
         A command line or scenario with an error is left to the child, which says so in its log.
         """
+        from agent.args import options
+        from protocol.model import prebuild
+
         try:
             with contextlib.redirect_stderr(io.StringIO()):
                 _a, sc, _opts = options(argv, self.load)
@@ -238,6 +240,8 @@ def main(argv: list[str]) -> int:
     p.add_argument("--parent", type=int, metavar="PID",
                    help="stop when this process (the supervisor) is gone")
     a = p.parse_args(argv)
+    for var, value in ONE_THREAD.items():
+        os.environ.setdefault(var, value)
     if a.parent:
         from agent.orphan import stop_with_parent
 

@@ -79,6 +79,7 @@ def forked(argv: list[str]) -> dict[str, float]:
     """A child of a parent set up as the fork server sets itself up (no Zenoh in the parent)."""
     code = ("import json, os, sys; sys.path.insert(0, sys.argv[1]);"
             "import agent.forkserver as fs, importlib, gc;"
+            "[os.environ.setdefault(k, v) for k, v in fs.ONE_THREAD.items()];"
             "[importlib.import_module(m) for m in fs.PRELOAD];"
             "argv = json.loads(sys.argv[2]); cache = fs.Scenarios(); cache.warm(argv); gc.freeze();"
             "from bench.start_phases import phases;"

@@ -175,3 +175,27 @@ def test_subprocess_launcher_run_equals_reference(tmp_path):
     assert res.returncode == 0, res.stdout + res.stderr
     assert_equal_to_reference(json.loads((out / "summary.json").read_text()))
     assert not (out / "forkserver.log").exists()
+
+
+def test_forkserver_reads_a_scenario_again_once_its_file_changes(tmp_path):
+    """The fork server's scenario cache serves a file once per version, never a stale one."""
+    from agent.forkserver import Scenarios
+
+    path = tmp_path / "s.toml"
+    text = (SCENARIOS / "paper.toml").read_text()
+    path.write_text(text)
+    cache = Scenarios()
+    first = cache.load(str(path))
+    assert cache.load(str(path)) is first
+    path.write_text(text.replace("T = 20.0", "T = 4.0"))
+    changed = cache.load(str(path))
+    assert changed is not first and changed.run.T == 4.0 and first.run.T == 20.0
+
+
+def test_forkserver_hands_the_supervisors_child_to_itself():
+    from agent.forkserver import as_server_child
+
+    argv = [PAPER, "--id", "1", "--parent", "100"]
+    assert as_server_child(argv, server=200, supervisor=100) == [PAPER, "--id", "1", "--parent", "200"]
+    # a --parent that is not the server's own parent is kept: that agent refuses to start
+    assert as_server_child(argv, server=200, supervisor=300) == argv
