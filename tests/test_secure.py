@@ -33,8 +33,10 @@ def test_secure_run_refuses_strangers_and_drops_impersonation(tmp_path, paper):
     port, run = free_port(), "secure1"
     endpoint = f"tcp/127.0.0.1:{port}"
     out = tmp_path / "run"
+    # scale 2 (10 s of wall time): the three refused opens take their 2 s timeout each, and the
+    # run must still be going after them (agents forked by the fork server start in about 1 s)
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "paper.toml"),
-                            "--secure", "--scale", "4", "--out", str(out), "--run-id", run,
+                            "--secure", "--scale", "2", "--out", str(out), "--run-id", run,
                             "-l", endpoint], cwd=REPO, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
     try:
