@@ -62,6 +62,7 @@ class RunOptions:
     supervisor_grace: float = 5.0
     client: bool = False
     restart: bool = False
+    launcher: str = "fork"
 
 
 @dataclass
@@ -94,7 +95,7 @@ class Supervisor:
         self.sc, self.opts, self.fault = sc, opts, fault
         self.run = opts.run_id
         self.rec = Recorder(opts.out)
-        self.launcher = Launcher(opts.out / "agents")
+        self.launcher = Launcher(opts.out / "agents", opts.launcher)
         self.fleet = Fleet(sc.N, time.time, self._note, external=opts.external)
         self.p = Progress(self.fleet)
         self.trace: str | None = None  # the traceback of an unexpected error, if one ended the run
