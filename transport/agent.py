@@ -13,17 +13,11 @@ from typing import Any, Callable
 import zenoh
 
 from protocol import keys
+from transport.samples import BLOCK
+from transport.samples import liveliness as _liveliness
+from transport.samples import payload as _payload
 
-BLOCK = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
 FETCH_TIMEOUT_S = 1.0
-
-
-def _payload(sample: zenoh.Sample) -> bytes:
-    return sample.payload.to_bytes()
-
-
-def _liveliness(sample: zenoh.Sample) -> tuple[str, bool]:
-    return str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
 
 
 class LatestQuery:

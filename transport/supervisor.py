@@ -20,7 +20,9 @@ from typing import Any, Callable
 import zenoh
 
 from protocol import keys
-from transport.agent import BLOCK, _liveliness, _payload
+from transport.samples import BLOCK
+from transport.samples import liveliness as _liveliness
+from transport.samples import payload as _payload
 
 Put = Callable[[tuple[str, str, Any]], None]
 CLOCK_TIMEOUT_S = 2.0
