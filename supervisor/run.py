@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import queue
+import subprocess
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -38,6 +39,7 @@ from transport.supervisor import SupervisorLink
 Item = tuple[str, str, Any]
 # while waiting for external agents, a line on who joined and who is missing this often
 WHO_EVERY_S = 5.0
+EXIT_CODE_WAIT_S = 2.0  # how long an exit may wait for its code from the fork server
 # the dashboard (and the router check without an etcnet router's token) this often
 REFRESH_S = 1.0
 
@@ -322,7 +324,13 @@ class Supervisor:
         proc = self.launcher.procs.get(agent)
         if proc is None or proc.pid != pid:
             return  # the process of before a restart
-        self.fleet.exited(agent, proc.proc.poll())
+        try:
+            # the pidfd is readable at the exit; a fork server reports the code once it has
+            # reaped the child, a moment later: wait for it, so dead() knows this agent
+            code: int | None = proc.proc.wait(timeout=EXIT_CODE_WAIT_S)
+        except subprocess.TimeoutExpired:
+            code = None
+        self.fleet.exited(agent, code)
         if self.restarter is not None and self.fleet.started and not self.fleet.stopping:
             self.restarter.on_exit(agent)
 
