@@ -76,8 +76,9 @@ class AgentLink:
                 "query", convert=lambda q: LatestQuery(q, key("latest")))),
             self.pubs["event"].declare_matching_listener(
                 handler("matching", convert=lambda status: status.matching)),
-            session.liveliness().declare_subscriber(keys.all_agents(run, "alive"),
-                                                    handler("alive", convert=_liveliness), history=True),
+            # only the in-neighbours' tokens: the whole run's would be N^2 samples at the join
+            *(session.liveliness().declare_subscriber(key("alive", j), handler(
+                "alive", convert=_liveliness), history=True) for j in neighbours),
             session.liveliness().declare_subscriber(keys.supervisor_alive(run), handler(
                 "supervisor", convert=_liveliness), history=True),
             # an etcnet router's token: gone when our link to it is, back when it is
