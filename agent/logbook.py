@@ -17,9 +17,10 @@ class Logbook:
     """``x_i`` and ``||e_i||`` at every boundary, arrivals, restarts and checkpoint times."""
 
     def __init__(self, steps: int, core: AgentCore) -> None:
-        self.x_log = np.zeros((steps + 1, core.n))
-        self.x_log[0] = core.x
-        self.e_log = np.zeros(steps + 1)
+        # lists, preallocated: a step stores the core's x (floats for a small n) and a float
+        # without a numpy call (protocol/stepmaths.py says why that matters)
+        self.x_log = [core.x] * (steps + 1)
+        self.e_log = [0.0] * (steps + 1)
         self.recv_wall: list[tuple[int, int, float, float]] = []  # agent, seq, arrived, taken
         self.restarts: list[dict] = []
         self.ckpt_s: list[float] = []
@@ -42,7 +43,7 @@ def counters(rt: AgentRuntime) -> dict:
 
 def telemetry(rt: AgentRuntime) -> Telemetry:
     core = rt.core
-    return Telemetry(**counters(rt), x=core.x.tolist(), e=float(core.error_norm),
+    return Telemetry(**counters(rt), x=[float(v) for v in core.x], e=float(core.error_norm),
                      threshold=float(core.threshold))
 
 
@@ -50,7 +51,7 @@ def summary(rt: AgentRuntime) -> Summary:
     """Everything the report needs from this agent, full precision."""
     clock, book, s = rt.clock, rt.book, rt.core.s
     return Summary(**counters(rt), event_steps=list(rt.core.counters.event_steps),
-                   x=book.x_log[:s + 1].ravel().tolist(), e=book.e_log[:s + 1].tolist(),
+                   x=np.ravel(book.x_log[:s + 1]).tolist(), e=[float(v) for v in book.e_log[:s + 1]],
                    restarts=book.restarts, checkpoint_s=book.ckpt_s, sent=dict(rt.out.sent),
                    max_lag=clock.max_lag if clock else 0.0,
                    overrun_steps=clock.overrun_steps if clock else [],

@@ -15,6 +15,8 @@ import socket
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from agent import checkpoint, restore
 from agent.clock import SYSTEM, Clock, RealTimeClock
 from agent.inbound import Item
@@ -168,7 +170,7 @@ class AgentRuntime:
             self._end()
             return
         rounds = handshake_rounds(self.model.adj, self.sc.init, self.model.has_theta)
-        self.hs = Handshake(self.model.adj, self.id, self.core.x, rounds)
+        self.hs = Handshake(self.model.adj, self.id, np.array(self.core.x, dtype=float), rounds)
         if not self.hs.done:
             self.out.relay(self.hs.message())
         self._to(Phase.RELAYING)

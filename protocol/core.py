@@ -15,12 +15,13 @@ import numpy as np
 from protocol.matrices import block_of, others
 from protocol.model import Model
 from protocol.network import Track
+from protocol.stepmaths import step_maths
 
 DEFAULT_HISTORY = 1024
 # disturbance samples drawn at once: the same stream as one draw per step, fewer calls
 NOISE_BATCH = 256
 # rebuilt from the scenario on restore, not checkpointed
-_REBUILT = ("model", "net", "weights", "in_nb", "in_blocks", "other_blocks", "others")
+_REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others")
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +71,9 @@ class AgentCore:
     at its last touch (reset, re-base) and advanced only when it is read: at an own
     event, at a touch. Every touch of the last ``history`` steps is kept with ``Y``
     before it (``snaps``), so a late record replays the touches from its stamp on.
+
+    The quiet step's vectors (``x``, ``u``, the rows of ``hist_x``, ``xhat_j``) are lists
+    of floats for a small n and arrays otherwise (protocol/stepmaths.py).
     """
 
     def __init__(self, model: Model, agent_id: int, history: int = DEFAULT_HISTORY) -> None:
@@ -83,15 +87,16 @@ class AgentCore:
         self.periodic = sc.trigger.rule == "periodic"
         self.rng = np.random.default_rng([sc.run.seed, agent_id])
         self.noise_scale = self.sigma * np.sqrt(self.h)
-        self.noise = np.zeros((0, self.n))
+        self.maths = step_maths(model.Ad, model.Bd, model.K, model.error_map, model.net.floats)
+        self.noise: list = []  # drawn rows, next last
         self.in_nb = sc.graph.in_neighbours(self.k)
         self.weights = {j: float(model.adj[self.k, j]) for j in self.in_nb}
         self.degree = sum(self.weights.values())
         self.net = model.net
         self.s = 0
-        self.x = np.array(sc.x0[self.k], dtype=float)
-        self.u = np.zeros(model.m)
-        self.hist_x = np.zeros((history, self.n))
+        self.x = self.maths.vector(sc.x0[self.k])
+        self.u = self.maths.vector(np.zeros(model.m))
+        self.hist_x = [self.maths.vector(np.zeros(self.n))] * history
         # thetahat_i as a network vector Y after the touches of step Y_step
         self.Y = np.zeros(self.net.size if model.has_theta else 0)
         self.Y_step = 0
@@ -166,11 +171,11 @@ class AgentCore:
             return np.zeros(0)
         return self.net.theta_of(self.k, self._Y_now())
 
-    def xhat(self) -> np.ndarray:
-        """Own predicted state ``xhat_i`` from the own last record."""
+    def xhat(self) -> "np.ndarray | list":
+        """Own predicted state ``xhat_i`` from the own last record (floats for a small n)."""
         return self.own.at(self.net, self.s)
 
-    def predicted(self, j: int) -> np.ndarray:
+    def predicted(self, j: int) -> "np.ndarray | list":
         """``xhat_j`` now, from in-neighbour j's last record (0-based j)."""
         return self.recv[j].at(self.net, self.s)
 
@@ -191,7 +196,7 @@ class AgentCore:
     def coast(self, steps: int) -> None:
         """``steps`` boundaries with the controller down: the plant runs open loop (u = 0),
         the predictors keep running, no record is applied or sent."""
-        self.u = np.zeros_like(self.u)
+        self.u = self.maths.vector(np.zeros(self.model.m))
         for _ in range(steps):
             self._plant_and_predictors()
         self._measure()
@@ -206,25 +211,20 @@ class AgentCore:
 
     # ---- internals -------------------------------------------------------------
     def _measure(self) -> None:
-        self.error_norm = self.model.trigger_error(self.xhat() - self.x)
+        self.error_norm = self.maths.error(self.xhat(), self.x)
         self.threshold = self.model.threshold(self.s)
 
     def _plant_and_predictors(self) -> None:
-        # ndarray.dot: the same BLAS product as @ with a third of its call overhead
-        m = self.model
-        x = m.Ad.dot(self.x) + m.Bd.dot(self.u)
-        if self.sigma > 0:
-            x = x + self.noise_scale * self._draw()
-        self.x = x
+        z = self._draw() if self.sigma > 0 else None
+        self.x = x = self.maths.plant(self.x, self.u, z, self.noise_scale)
         self.s += 1
         # the predictors run lazily: records are looked up, thetahat_i advanced when read
         self.hist_x[self.s % self.H] = x
 
-    def _draw(self) -> np.ndarray:
-        if not len(self.noise):
-            self.noise = self.rng.standard_normal((NOISE_BATCH, self.n))
-        z, self.noise = self.noise[0], self.noise[1:]
-        return z
+    def _draw(self) -> "np.ndarray | list":
+        if not self.noise:
+            self.noise = self.maths.rows(self.rng.standard_normal((NOISE_BATCH, self.n)))[::-1]
+        return self.noise.pop()
 
     def _track(self, rec: Record) -> Track:
         j = rec.agent - 1
@@ -233,7 +233,7 @@ class AgentCore:
 
     def _event(self) -> Record:
         self.seq += 1
-        rec = Record(self.id, self.seq, self.s, self.x.copy(), self.theta)
+        rec = Record(self.id, self.seq, self.s, np.array(self.x, dtype=float), self.theta)
         self.own = self._track(rec)
         return rec
 
@@ -248,7 +248,7 @@ class AgentCore:
         n, theta = self.n, self.theta
         delta = np.zeros_like(theta)
         for j, b in self.in_blocks:
-            delta[b:b + n] = (self.x - self.predicted(j)) - theta[b:b + n]
+            delta[b:b + n] = np.subtract(self.x, self.predicted(j)) - theta[b:b + n]
         mean = np.mean([delta[b:b + n] for _, b in self.in_blocks], axis=0)
         for b in self.other_blocks:
             delta[b:b + n] = mean
@@ -257,10 +257,8 @@ class AgentCore:
 
     def _control(self) -> None:
         net, s, recv = self.net, self.s, self.recv
-        acc = self.degree * self.own.at(net, s)
-        for j, a in self.weights.items():
-            acc -= a * recv[j].at(net, s)
-        self.u = self.model.K.dot(acc)
+        self.u = self.maths.control(self.degree, self.own.at(net, s),
+                                    [(a, recv[j].at(net, s)) for j, a in self.weights.items()])
 
     def _apply_due(self, due: int) -> None:
         if not self.pending:
@@ -313,7 +311,7 @@ class AgentCore:
             Ym[self.others] -= \
                 self.rebases[t].reshape(-1, self.n)
         for j, xj in sorted(self.resets.get(t, {}).items()):
-            Ym[j] = Ym[self.k] - (self.hist_x[t % self.H] - xj)
+            Ym[j] = Ym[self.k] - np.subtract(self.hist_x[t % self.H], xj)
 
     def _replay(self, start: int) -> None:
         # the predictor is linear: re-running it from the oldest new stamp with every

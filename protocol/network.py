@@ -12,7 +12,8 @@ and ``expm(Omega_j h)`` are that map seen in agent j's coordinates
 
 A receiver needs only ``xhat_j``: the next ``K`` steps of it are one product of the
 precomputed block ``[E_j F; ...; E_j F^K]`` with ``X`` (:class:`Track`); a state-only
-record is simply iterated.
+record is simply iterated. For a small n the looked-up ``xhat_j`` of a predictor rule are
+lists of floats (protocol/stepmaths.py says why).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from protocol.matrices import others
+from protocol.stepmaths import uses_floats
 from protocol.threads import one_blas_thread
 
 # bytes of look-ahead rows for all N agents together (the reference holds all of them,
@@ -78,6 +80,8 @@ class NetworkMap:
         else:
             self.F = expm((np.kron(np.eye(self.N), A) + np.kron(lap, BK)) * h)
         self.size = self.F.shape[0]
+        # xhat_j as Python floats (the quiet step's vectors, protocol/stepmaths.py)
+        self.floats = uses_floats(self.n, self.with_theta)
         readers = 1.0 if lap is None else 1.0 + np.count_nonzero(lap - np.diag(np.diag(lap))) / self.N
         self.K = ahead_steps(self.N, self.size, self.n, steps, readers)
         self._powers = [self.F]
@@ -129,6 +133,11 @@ class NetworkMap:
         X[others(self.N, j)] = x - np.reshape(theta, (self.N - 1, self.n))
         return X.ravel()
 
+    def ahead(self, j: int, X: np.ndarray) -> "np.ndarray | list":
+        """``xhat_j`` at the next K steps from the network vector ``X``, row by row."""
+        a = (self.rows(j) @ X).reshape(self.K, self.n)
+        return a.tolist() if self.floats else a
+
     def theta_of(self, j: int, X: np.ndarray) -> np.ndarray:
         """Agent j's ``theta`` from a network vector: ``X_j - X_p`` over p != j."""
         Xm = X.reshape(self.N, self.n)
@@ -150,18 +159,18 @@ class Track:
     j: int
     base: int
     end: int
-    X: np.ndarray
-    ahead: np.ndarray | None
+    X: np.ndarray | list
+    ahead: np.ndarray | list | None
 
     @classmethod
     def start(cls, net: NetworkMap, j: int, step: int, X: np.ndarray, phase: int = 0) -> "Track":
         if not net.with_theta:
             return cls(j, step, step, X, None)
         end = step + (phase - step - 1) % net.K + 1
-        return cls(j, step, end, X, (net.rows(j) @ X).reshape(net.K, net.n))
+        return cls(j, step, end, X, net.ahead(j, X))
 
-    def at(self, net: NetworkMap, s: int) -> np.ndarray:
-        """``xhat_j`` at step ``s >= base``."""
+    def at(self, net: NetworkMap, s: int) -> "np.ndarray | list":
+        """``xhat_j`` at step ``s >= base`` (a list of floats for a small n)."""
         d = s - self.base
         if self.ahead is None:
             # a state-only record costs an n x n product a step: iterate it, as a step would
@@ -174,7 +183,8 @@ class Track:
         if 0 < d and s <= self.end:
             return self.ahead[d - 1]
         if d == 0:
-            return self.X[net.slot(self.j)]
+            own = self.X[net.slot(self.j)]
+            return own.tolist() if net.floats else own
         # past the block: move to the last boundary before s, one block at a time
         X = net.advance(self.X, self.end - self.base)
         FK = net.power(net.K.bit_length() - 1)
@@ -183,5 +193,5 @@ class Track:
             X = FK @ X
             base += net.K
         self.X, self.base, self.end = X, base, base + net.K
-        self.ahead = (net.rows(self.j) @ X).reshape(net.K, net.n)
+        self.ahead = net.ahead(self.j, X)
         return self.ahead[s - base - 1]

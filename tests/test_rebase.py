@@ -58,7 +58,7 @@ def test_event_rebases_in_neighbour_blocks_and_shifts_the_others_by_the_mean():
     blk = lambda v, p: v[block_of(me.k, p) * n:][:n]  # noqa: E731
     shifts = []
     for j in (3, 4, 5):
-        np.testing.assert_allclose(blk(rec.theta, j), me.x - me.predicted(j), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(blk(rec.theta, j), np.subtract(me.x, me.predicted(j)), rtol=0, atol=1e-15)
         shifts.append(blk(rec.theta, j) - blk(before, j))
     assert np.abs(shifts).max() > 0
     for p in (1, 2):
