@@ -59,5 +59,6 @@ class RealTimeClock:
             self.overruns += 1
             if len(self.overrun_steps) < MAX_OVERRUN_STEPS:
                 self.overrun_steps.append(step)
-        self.max_lag = max(self.max_lag, lag)
+        if lag > self.max_lag:
+            self.max_lag = lag
         return lag

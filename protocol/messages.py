@@ -240,11 +240,13 @@ class Inbox:
             return None
         a, seq = msg.agent, msg.seq
         last = self.last_seq.get(a, -1)
-        missing = self.missing.setdefault(a, set())
+        # a set only while some are missing: an agent polls ``missing`` at every boundary
+        missing = self.missing.get(a, ())
         ahead = self.fetched_ahead.setdefault(a, set())
         if seq > last:
             first = max(last + 1, seq - MAX_GAP)
-            missing.update(range(first, seq))
+            if first < seq:
+                self.missing.setdefault(a, set()).update(range(first, seq))
             self.gaps += seq - last - 1 + fetched
             self.refetched += fetched
             self.beyond += first - last - 1
@@ -256,6 +258,8 @@ class Inbox:
             return msg
         if seq in missing:
             missing.discard(seq)
+            if not missing:
+                del self.missing[a]
             self.refetched += fetched
             return msg
         if fetched or seq in ahead:

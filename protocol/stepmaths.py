@@ -34,6 +34,14 @@ def uses_floats(n: int, with_theta: bool) -> bool:
     return with_theta and n <= SMALL_N
 
 
+def norm(v: Sequence[float]) -> float:
+    """Euclidean norm, the squares summed left to right."""
+    acc = 0.0
+    for c in v:
+        acc += c * c
+    return math.sqrt(acc)
+
+
 def matvec(M: Sequence[Sequence[float]], v: Sequence[float]) -> list[float]:
     """``M v`` for a matrix as rows of floats, summed left to right (deterministic)."""
     out = []
@@ -61,6 +69,7 @@ class FloatStep:
     def __init__(self, Ad: np.ndarray, Bd: np.ndarray, K: np.ndarray,
                  error_map: np.ndarray | None) -> None:
         self.Ad, self.Bd, self.K = Ad.tolist(), Bd.tolist(), K.tolist()
+        self.AB = list(zip(self.Ad, self.Bd))
         self.E = None if error_map is None else error_map.tolist()
 
     @staticmethod
@@ -72,25 +81,37 @@ class FloatStep:
         return M.tolist()
 
     def plant(self, x: list[float], u: list[float], z: list[float] | None, scale: float) -> list[float]:
-        """``Ad x + Bd u`` (+ ``scale z``)."""
-        x = [a + b for a, b in zip(matvec(self.Ad, x), matvec(self.Bd, u))]
-        return x if z is None else [a + scale * b for a, b in zip(x, z)]
+        """``Ad x + Bd u`` (+ ``scale z``): ``(Ad x)_r + (Bd u)_r``, each summed left to right."""
+        # one loop, no helper calls: each distinct piece of code costs microseconds cold
+        out = []
+        for r, (ra, rb) in enumerate(self.AB):
+            ax = 0.0
+            for a, v in zip(ra, x):
+                ax += a * v
+            bu = 0.0
+            for b, w in zip(rb, u):
+                bu += b * w
+            xr = ax + bu
+            if z is not None:
+                xr += scale * z[r]
+            out.append(xr)
+        return out
 
     def error(self, xhat: list[float], x: list[float]) -> float:
         """``||e||`` (or ``||E e||``) of ``e = xhat - x``, as Model.trigger_error defines it."""
-        e = [a - b for a, b in zip(xhat, x)]
         if self.E is not None:
-            e = matvec(self.E, e)
+            return norm(matvec(self.E, [a - b for a, b in zip(xhat, x)]))
         acc = 0.0
-        for c in e:
-            acc += c * c
+        for a, b in zip(xhat, x):
+            acc += (a - b) * (a - b)
         return math.sqrt(acc)
 
     def control(self, degree: float, own: list[float], others) -> list[float]:
         """``K (degree xhat_i - sum_j a_ij xhat_j)``; ``others``: pairs ``(a_ij, xhat_j)``."""
         acc = [degree * c for c in own]
         for a, xj in others:
-            acc = [c - a * d for c, d in zip(acc, xj)]
+            for c, d in enumerate(xj):
+                acc[c] -= a * d
         return matvec(self.K, acc)
 
 
