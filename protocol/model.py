@@ -55,7 +55,11 @@ class Model:
         self.Ad, self.Bd = zoh(self.A, self.B, self.h)
         self._record: dict[int, np.ndarray] = {}
         self._theta: dict[int, np.ndarray] = {}
-        self._threshold: dict[int, float] = {}  # one value per step, shared by the agents
+        # one value per step, shared by the agents; the run's steps at once (one np.exp for
+        # all, the same bits as one per step): an agent's step then makes no numpy call for it
+        tr, steps = sc.trigger, np.arange(sc.run.steps + 1)
+        self._threshold: dict[int, float] = dict(enumerate(
+            (tr.c0 + tr.c1 * np.exp(-tr.alpha * steps * self.h)).tolist()))
         # the error reaches the loop only through K e_i: trigger on it, scaled by the
         # spectral norm so that c0, c1 keep the units of ||e_i||
         self.rebase = self.rule in REBASE_RULES
