@@ -100,7 +100,7 @@ def cold_us(sc, sleep: float = 0.01) -> dict:
             quiet.append(spent)
     rt.on_time = timed
     net.run(net.when(lambda rt: rt.phase is not Phase.RUNNING))
-    return {"quiet": _median_p90(quiet), "all": _median_p90(every)}
+    return {"quiet": _median_p90(quiet), "all": _median_p90(every), "steps": [len(quiet), len(every)]}
 
 
 def _median_p90(values: list[float]) -> tuple[float, float]:
@@ -148,10 +148,10 @@ def cold_main(a) -> None:
                         best[key] = r
     print("agent 1's boundary 10 ms after a sleep, wall us (median / p90; best of "
           f"{a.repeat} runs by median), rule {a.rule}")
-    print("| N | code | quiet steps | every step |\n|---|---|---|---|")
+    print("| N | code | steps without an own event | every step |\n|---|---|---|---|")
     for (name, N), r in sorted(best.items(), key=lambda kv: (kv[0][1], kv[0][0] != a.against)):
-        q, e = r["quiet"], r["all"]
-        print(f"| {N} | {name} | {q[0]:.1f} / {q[1]:.1f} | {e[0]:.1f} / {e[1]:.1f} |")
+        (q, e), (nq, ne) = (r["quiet"], r["all"]), r["steps"]
+        print(f"| {N} | {name} | {q[0]:.1f} / {q[1]:.1f} ({nq}) | {e[0]:.1f} / {e[1]:.1f} ({ne}) |")
 
 
 def main() -> None:
