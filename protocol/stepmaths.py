@@ -6,7 +6,9 @@ and costs several microseconds of overhead whatever its size (bench/agent_step.p
 step's vectors are lists of floats and its products plain loops; above it numpy wins and the
 vectors are arrays. Both the reference and the agents run the same core, hence the same
 arithmetic: the network stays bit-identical to the reference. Events, arrivals, replays and
-``thetahat_i`` stay in numpy (rare, and where the sizes are).
+``thetahat_i`` stay in numpy (rare, and where the sizes are). Against numpy (BLAS sums with
+fused multiply-adds) the states differ in the last bits; every scenario file under every rule
+keeps its event counts (README, Performance).
 """
 
 from __future__ import annotations
@@ -21,15 +23,14 @@ import numpy as np
 SMALL_N = 4
 
 
-
 def uses_floats(n: int, with_theta: bool) -> bool:
     """Whether the quiet step of an n-state model is done in Python floats.
 
     Only under the predictor rules (records with ``theta``): the state-only rules
     (``zero-input``, ``periodic``) are the paper's baselines, and ``zero-input``'s events
     (an open-loop ``xhat`` crossing its threshold) move with the last bits of the arithmetic
-    (scenarios/ring10.toml: +-1 event per agent with floats), so they keep numpy's and the
-    figures they were compared by.
+    (scenarios/ring10.toml in floats: +-1 event for 7 of its 10 agents), so they keep numpy's
+    arithmetic and the figures they were compared by, bit for bit.
     """
     return with_theta and n <= SMALL_N
 
@@ -74,10 +75,12 @@ class FloatStep:
 
     @staticmethod
     def vector(v) -> list[float]:
+        """A vector of the step (``x_i``, ``u_i``) from any array-like."""
         return [float(c) for c in np.ravel(v)]
 
     @staticmethod
     def rows(M: np.ndarray) -> list:
+        """The rows of ``M`` as vectors of the step (drawn noise)."""
         return M.tolist()
 
     def plant(self, x: list[float], u: list[float], z: list[float] | None, scale: float) -> list[float]:
