@@ -61,6 +61,7 @@ class Writer:
         self.lock = threading.Lock()
         self.cv = threading.Condition()
         self.pending: tuple[int, bytes] | None = None
+        self.busy = False  # the thread has taken a job and not finished writing it
         self.thread = threading.Thread(target=self._run, name="checkpoint", daemon=True)
         self.thread.start()
 
@@ -73,14 +74,18 @@ class Writer:
             return
         with self.cv:
             self.pending = (self.version, blob)
-            self.cv.notify()
+            self.cv.notify_all()
 
     def flush(self) -> None:
-        """Write what is still queued (at exit)."""
+        """Write what is still queued (at exit); return once every checkpoint is on disk."""
         with self.cv:
             job, self.pending = self.pending, None
         if job is not None:
             self._write(*job)
+        with self.cv:
+            # a write the thread had begun: without this wait a restore may read the one before
+            while self.busy:
+                self.cv.wait()
 
     def _run(self) -> None:
         while True:
@@ -88,7 +93,13 @@ class Writer:
                 while self.pending is None:
                     self.cv.wait()
                 job, self.pending = self.pending, None
-            self._write(*job)
+                self.busy = True
+            try:
+                self._write(*job)
+            finally:
+                with self.cv:
+                    self.busy = False
+                    self.cv.notify_all()
 
     def _write(self, version: int, blob: bytes) -> None:
         with self.lock:

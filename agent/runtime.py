@@ -97,6 +97,7 @@ class AgentRuntime:
         self.t0 = self.scale = 0.0
         self.S = scenario.run.steps
         self.telemetry_every = opts.telemetry_every
+        self.telemetry_phase = 0
         self.ignored_controls = 0
         self.relays: list = []
         self.hs: Handshake | None = None
@@ -215,6 +216,9 @@ class AgentRuntime:
         self.telemetry_every = max(self.opts.telemetry_every,
                                    math.ceil(TELEMETRY_PERIOD_S / clock.step_wall - 1e-9))
         self.offset = phase_offset(self.id, self.model.N) * clock.step_wall
+        # agents send telemetry at steps spread over the interval by id: all at the same step,
+        # N messages would reach the router and the supervisor in one burst
+        self.telemetry_phase = (self.id - 1) * self.telemetry_every // self.model.N
         self._next_boundary()
 
     def _next_boundary(self, mono: float | None = None, wall: float | None = None) -> None:
@@ -241,7 +245,7 @@ class AgentRuntime:
         self.book.step(core)
         if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
             restore.snapshot(self, now=False)
-        if core.s % self.telemetry_every == 0:
+        if (core.s - self.telemetry_phase) % self.telemetry_every == 0:
             self.out.status(telemetry(self))
         self._next_boundary(mono, wall)
 
