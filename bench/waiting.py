@@ -1,9 +1,12 @@
 """CPU of agents waiting for a supervisor that has not come: 20 clients of an ``etcnet router``.
 
 Each agent holds an open session, its subscribers and its token, and blocks on its inbound
-queue (agent/inbound.py). CPU time per agent is read from /proc/<pid>/stat (utime + stime)
-at the start and the end of a 5 s window, after every agent has joined (its liveliness token
-is visible). Target (issue 9): at most 0.2 % of a core each.
+queue (agent/inbound.py). CPU time per agent is read at the start and the end of a 5 s window,
+after every agent has joined (its liveliness token is visible): from /proc/<pid>/stat (utime +
+stime, in clock ticks of 10 ms: one tick over 5 s is already 0.2 %, so a process is charged a
+whole tick whenever it happens to run at one) and from /proc/<pid>/task/*/schedstat (the
+scheduler's run time of every thread, in nanoseconds: the precise figure). Target (issue 9):
+at most 0.2 % of a core each.
 
     .venv/bin/python bench/waiting.py [--agents 20] [--window 5]
 """
@@ -27,6 +30,16 @@ from protocol import keys  # noqa: E402
 from supervisor.session import free_port, make_config  # noqa: E402
 from transport.liveliness import live_tokens  # noqa: E402
 
+
+def run_ns(pid: int) -> int:
+    """Nanoseconds every thread of ``pid`` has run (the scheduler's own account)."""
+    total = 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            total += int((task / "schedstat").read_text().split()[0])
+        except (FileNotFoundError, ProcessLookupError):
+            continue  # a thread that ended between the listing and the read
+    return total
 
 
 def main() -> None:
@@ -55,15 +68,20 @@ def main() -> None:
             time.sleep(1.0)  # let the joins' own work settle before the window
             agents = procs[1:]
             before = {p.pid: (cpu_seconds(p.pid), cpu_seconds(p.pid, True)) for p in agents}
+            ns0 = {p.pid: run_ns(p.pid) for p in agents}
             t0 = time.monotonic()
             time.sleep(a.window)
             wall = time.monotonic() - t0
+            precise = sorted((run_ns(p.pid) - ns0[p.pid]) / 1e9 / wall * 100 for p in agents)
             for k, what in ((0, "whole process (Zenoh's threads included)"), (1, "main thread")):
                 used = sorted((cpu_seconds(p.pid, k == 1) - before[p.pid][k]) / wall * 100
                               for p in agents)
                 print(f"{a.agents} waiting agents over {wall:.1f} s, {what}: CPU per agent mean "
                       f"{sum(used) / len(used):.3f} %, max {used[-1]:.3f} %, min {used[0]:.3f} % "
                       f"of a core")
+            print(f"{a.agents} waiting agents over {wall:.1f} s, whole process from schedstat "
+                  f"(ns): CPU per agent mean {sum(precise) / len(precise):.3f} %, max "
+                  f"{precise[-1]:.3f} %, min {precise[0]:.3f} % of a core")
             print(f"(clock tick {1000 / TICKS:.0f} ms: one tick over the window is "
                   f"{100 / TICKS / wall:.2f} %)")
         finally:
