@@ -44,13 +44,6 @@ class RealTimeClock:
     def now(self) -> float:
         return self.wall() + self.offset
 
-    def deadline(self, step: int) -> float:
-        return self.t0 + step * self.step_wall
-
-    def ahead(self, step: int) -> float:
-        """Wall seconds until the deadline of ``step`` (negative once it has passed)."""
-        return self.deadline(step) - self.now()
-
     def mark(self, step: int, now: float | None = None) -> float:
         """The boundary of ``step`` is handled now (``now``: :meth:`now` read by the caller):
         count an overrun; return the lag (s)."""

@@ -164,6 +164,7 @@ class Server:
             os.close(grouped_r)
             self.child(argv, log, grouped_w)
         os.close(grouped_w)
+        gc.unfreeze()  # the server's own garbage stays collectable (freezing is for the child)
         # answer once the child is its own process group: a signal to the group at once
         # must reach it (EOF: the child closed its end after setsid, or died)
         os.read(grouped_r, 1)
@@ -241,7 +242,7 @@ def main(argv: list[str]) -> int:
                    help="stop when this process (the supervisor) is gone")
     a = p.parse_args(argv)
     for var, value in ONE_THREAD.items():
-        os.environ.setdefault(var, value)
+        os.environ[var] = value  # a BLAS thread pool alive at fork() would be copied half-held
     if a.parent:
         from agent.orphan import stop_with_parent
 

@@ -41,7 +41,8 @@ Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
 TELEMETRY_PERIOD_S = 0.1
 # agent i takes its boundaries (i - 1) / N of this fraction of a step after the deadline, so
 # that N agents do not all wake at the same instant; a record made at step s is needed at
-# s + 1, so a spread below half a step changes no result (records still have 3/4 of a step)
+# s + 1: with the spread a record still has at least 3/4 of a step of wall time to arrive (a
+# slower one is late: applied exactly at its stamp and counted, as without the spread)
 PHASE_SPREAD = 0.25
 
 
@@ -97,7 +98,6 @@ class AgentRuntime:
         self.t0 = self.scale = 0.0
         self.S = scenario.run.steps
         self.telemetry_every = opts.telemetry_every
-        self.telemetry_phase = 0
         self.ignored_controls = 0
         self.relays: list = []
         self.hs: Handshake | None = None
@@ -213,12 +213,10 @@ class AgentRuntime:
     def _run(self) -> None:
         self.clock = clock = RealTimeClock(self.t0, self.sc.run.h, self.scale, self.opts.clock_offset,
                                            wall=self.clk.time, **self.clock_before)
-        self.telemetry_every = max(self.opts.telemetry_every,
-                                   math.ceil(TELEMETRY_PERIOD_S / clock.step_wall - 1e-9))
+        per_period = TELEMETRY_PERIOD_S / clock.step_wall  # inf for a scale near 1e308
+        self.telemetry_every = max(self.opts.telemetry_every, math.ceil(per_period - 1e-9)
+                                   if math.isfinite(per_period) else self.sc.run.steps)
         self.offset = phase_offset(self.id, self.model.N) * clock.step_wall
-        # agents send telemetry at steps spread over the interval by id: all at the same step,
-        # N messages would reach the router and the supervisor in one burst
-        self.telemetry_phase = (self.id - 1) * self.telemetry_every // self.model.N
         self._next_boundary()
 
     def _next_boundary(self, mono: float | None = None, wall: float | None = None) -> None:
@@ -245,7 +243,8 @@ class AgentRuntime:
         self.book.step(core)
         if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
             restore.snapshot(self, now=False)
-        if (core.s - self.telemetry_phase) % self.telemetry_every == 0:
+        # every agent at the same steps: the dashboard's consensus error needs a step all reported
+        if core.s % self.telemetry_every == 0:
             self.out.status(telemetry(self))
         self._next_boundary(mono, wall)
 

@@ -56,7 +56,8 @@ class Model:
         built = _PREBUILT.get(fingerprint(scenario)) if _PREBUILT else None
         if built is not None:
             # the same matrices, computed once before this process was forked; own lazy caches
-            self.__dict__.update(built.__dict__, _record={}, _theta={}, _threshold={})
+            self.__dict__.update(built.__dict__, _record={}, _theta={},
+                                 _threshold=dict(built._threshold))
             return
         with one_blas_thread():
             self._build(scenario)

@@ -33,6 +33,7 @@ LAUNCHERS = ("fork", "subprocess")
 SERVER_READY_S = 60.0
 # a fork and its answer take milliseconds; this is a server that stopped answering
 SPAWN_REPLY_S = 30.0
+RESPAWN_WAIT_S = 5.0  # at most this long for the exit of an agent killed to be restarted
 # exit code of an agent whose fork server died before it could report it
 UNKNOWN_EXIT = 255
 
@@ -106,7 +107,10 @@ class Launcher:
         """Start ``agent`` again; whatever is left of its old process group goes first."""
         old = self.procs[agent]
         _signal_group(old.pid, signal.SIGKILL)
-        old.proc.wait()
+        try:
+            old.proc.wait(timeout=RESPAWN_WAIT_S)
+        except subprocess.TimeoutExpired:
+            pass  # a stuck fork server's report; the old group had its SIGKILL
         if old.log is not None:
             old.log.close()
         return self.spawn(agent, argv)
@@ -202,8 +206,8 @@ class ForkServer:
         except OSError as exc:
             raise OSError(f"the fork server is gone ({exc.strerror}); see {self.log_path}") from None
         msg = self._answer("spawned", SPAWN_REPLY_S)
-        with self.changed:
-            return self.live[msg["pid"]]
+        # made by the reader thread: it may already hold the exit code of a child that died at once
+        return msg["process"]
 
     def close(self) -> None:
         """End the server (it exits when its stdin closes) and reap it."""
@@ -238,7 +242,7 @@ class ForkServer:
             with self.changed:
                 if msg["kind"] == "spawned":
                     # registered here, before any exit of that pid can be read
-                    self.live[msg["pid"]] = ForkedProcess(msg["pid"], self)
+                    msg["process"] = self.live[msg["pid"]] = ForkedProcess(msg["pid"], self)
                 elif msg["kind"] == "exited" and msg["pid"] in self.live:
                     self.live.pop(msg["pid"]).returncode = msg["code"]
                 self.changed.notify_all()

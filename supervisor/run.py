@@ -313,6 +313,11 @@ class Supervisor:
         parsed = keys.parse_agent_key(key)
         if parsed is None:
             return
+        if not 1 <= parsed[1] <= self.sc.N:
+            # a token or message of an agent id this run does not have (another scenario's
+            # agent, any client on an open router): counted, never a lifecycle of its own
+            self.inbox.count("range")
+            return
         if tag == "status":
             self._on_status(parsed[1], data)
         elif tag == "live":

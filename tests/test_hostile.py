@@ -99,9 +99,12 @@ def test_ill_typed_status_and_control_data_rejected_by_reason_run_unharmed(tmp_p
                   if b.KIND not in CONTROL_KINDS for d in bad_data(b)] for i in range(1, N + 1)}
 
     def send(session):
+        # a token of an agent id the run does not have (PUT now, DELETE below): counted
+        stray = session.liveliness().declare_token(keys.agent_key(run, 99, "alive"))
         _put_all(session, keys.control_key(run), control)
         for i, payloads in status.items():
             _put_all(session, keys.agent_key(run, i, "status"), payloads)
+        stray.undeclare()
 
     # scale 1 (10 ms steps): the flood costs this 2-core host CPU, not the agents their deadlines
     s = _during_run(tmp_path, run, send, scale="1")
@@ -111,7 +114,8 @@ def test_ill_typed_status_and_control_data_rejected_by_reason_run_unharmed(tmp_p
           f"{s['rejected_per_agent'][0]}; late records {sum(s['late_records'])}, events equal to "
           f"the reference: {s['events_equal_reference']}")
     assert len(control) + sent_status >= 1000
-    assert sum(s["rejected_at_supervisor"].values()) == sent_status
+    stray = 2  # agent 99's token seen and gone, each counted as out of range
+    assert sum(s["rejected_at_supervisor"].values()) == sent_status + stray
     assert {"fields", "field_type", "non_finite", "range"} <= set(s["rejected_at_supervisor"])
     for per_agent in s["rejected_per_agent"]:
         assert sum(per_agent.values()) == len(control), per_agent

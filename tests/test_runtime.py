@@ -285,3 +285,15 @@ def test_a_scenario_mismatch_answers_ready_with_its_hash_and_goes_no_further(pap
     ready, summary = _statuses(net)
     assert ready.hash == fingerprint(paper) and net.links[1].published["handshake"] == []
     assert net.runtimes[1].phase is Phase.STOPPED
+
+
+def test_a_start_at_the_largest_finite_scale_runs_to_the_end(paper):
+    # a valid start: finite and > 0; a step of 1e-310 s of wall time must not break the
+    # telemetry interval (a step count) nor raise past the runtime
+    sc = paper.replace(run={"T": 0.5})
+    net = _net(sc)
+    _start(net, scale=1e308)
+    net.run()
+    got = _summaries(net)
+    assert sorted(got) == list(range(1, sc.N + 1))
+    assert all(s.step == sc.run.steps for s in got.values())
