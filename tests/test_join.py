@@ -9,7 +9,7 @@ import pytest
 from protocol.fingerprint import fingerprint
 from protocol.scenario import load
 from supervisor.session import free_port
-from tests.conftest import LIMITS, REPO, SCENARIOS
+from tests.conftest import LIMITS, REPO, SCENARIOS, jsonl_has, wait_for
 
 pytestmark = pytest.mark.slow
 PAPER = SCENARIOS / "paper.toml"
@@ -61,26 +61,17 @@ def test_a_stop_ends_agents_at_once_whatever_the_step_length(tmp_path):
     import signal
     import time
 
-    import zenoh
-
-    from protocol import keys
-    from protocol.messages import Control, Expect, decode
-    from supervisor.session import make_config
-
     port, run, out = free_port(), "longstep1", tmp_path / "run"
     endpoint = f"tcp/127.0.0.1:{port}"
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(PAPER), "--scale", "0.001",
                             "--run-id", run, "-l", endpoint, "--out", str(out)], cwd=REPO,
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        with zenoh.open(make_config("client", [endpoint], [], None, [])) as s:
-            control = s.declare_subscriber(keys.control_key(run))
-            deadline = time.monotonic() + LIMITS.start
-            while time.monotonic() < deadline:
-                sample = control.recv()
-                if decode(sample.payload.to_bytes(), Expect(run), Control).kind == "start":
-                    break
-            control.undeclare()
+        # the supervisor's lifecycle says when the start went out (a subscriber to the control
+        # key, declared after the launch, could miss a start that forked agents make in 0.1 s)
+        life = out / "lifecycle.jsonl"
+        for agent in range(1, 7):
+            wait_for(jsonl_has(life, agent=agent, to="running"), LIMITS.start, f"agent {agent} running")
         time.sleep(1.0)  # into the first 10 s step: every agent is waiting for its deadline
         sent = time.monotonic()
         sup.send_signal(signal.SIGTERM)
