@@ -28,7 +28,6 @@ from agent.refetch import Refetcher
 from agent.watch import Watch
 from protocol.bodies import ClockReply, Ready
 from protocol.core import AgentCore
-from protocol.fingerprint import fingerprint
 from protocol.handshake import Handshake, handshake_rounds
 from protocol.messages import Control, Expect, Inbox, Relay, Status, encode
 from protocol.model import Model
@@ -81,7 +80,7 @@ class AgentRuntime:
         self.core = AgentCore(self.model, self.id)
         self.inbox = Inbox(Expect(self.run, None, self.model.n, self.model.theta_size, self.model.N,
                                   scenario.run.steps, self.now))
-        self.hash = fingerprint(scenario)
+        self.hash = self.model.hash
         self.phase = Phase.RESTORING if opts.restore else Phase.HANDSHAKE
         self.due: float | None = None  # monotonic deadline of the phase (step, grace, timeout)
         self.gone: float | None = None  # when the supervisor will have been gone its grace

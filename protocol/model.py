@@ -53,7 +53,10 @@ class Model:
     """
 
     def __init__(self, scenario: Scenario) -> None:
-        built = _PREBUILT.get(fingerprint(scenario)) if _PREBUILT else None
+        # the scenario's fingerprint (with rule and init): the key of a prebuilt model, and
+        # what an agent compares with its supervisor's at the handshake
+        self.hash = fingerprint(scenario)
+        built = _PREBUILT.get(self.hash) if _PREBUILT else None
         if built is not None:
             # the same matrices, computed once before this process was forked; own lazy caches
             self.__dict__.update(built.__dict__, _record={}, _theta={},
