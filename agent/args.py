@@ -29,7 +29,7 @@ def parser() -> OneLineParser:
     p.add_argument("--init", choices=INITS)
     p.add_argument("--telemetry-every", type=integer(1), default=5, metavar="STEPS",
                    help="at least STEPS steps between two telemetry messages, and at most "
-                        "10 a second of wall time whatever the scale")
+                        "5 a second of wall time whatever the scale")
     p.add_argument("--clock-offset", type=number(), default=0.0, metavar="SECONDS",
                    help="pretend this host's clock is off by SECONDS (tests)")
     p.add_argument("--stop-grace", type=number(minimum=0), default=10.0, metavar="SECONDS",

@@ -7,9 +7,9 @@ boundary and then takes everything that arrived meanwhile: a record is applied a
 boundary anyway (its arrival is stamped by the transport's handler), and a timed wait on a
 lock or a queue costs 15-20 us of CPU more per wake-up than ``time.sleep`` here (README,
 performance). A sleep lasts at most :data:`MAX_SLEEP_S`, so that a stop (message or signal)
-is read within it whatever the step length. The collector is off while the runtime runs its
-steps (nothing in the loop makes reference cycles: a collector pause would only cost
-deadlines).
+is read within it whatever the step length. The heap is collected and frozen once the agent
+is ready (before its start), and the collector is off while the runtime runs its steps
+(nothing in the loop makes reference cycles: a collector pause would only cost deadlines).
 """
 
 from __future__ import annotations
@@ -27,14 +27,15 @@ MAX_SLEEP_S = 0.05
 def drive(rt: AgentRuntime, inbound: Inbound) -> None:
     """Run ``rt`` until it is stopped."""
     rt.begin()
-    collecting = True
+    collected = False
     try:
         while rt.phase is not Phase.STOPPED:
+            if not collected and rt.phase in (Phase.READY, Phase.RUNNING):
+                rt.core.rehearse()
+                _settle_heap()
+                collected = True
             if rt.phase is Phase.RUNNING:
-                if collecting:
-                    gc.collect()
-                    gc.disable()
-                    collecting = False
+                gc.disable()
                 _running(rt, inbound)
                 continue
             item = inbound.get(rt.next_deadline())
@@ -44,6 +45,16 @@ def drive(rt: AgentRuntime, inbound: Inbound) -> None:
                 rt.on_time(rt.clk.monotonic())
     finally:
         gc.enable()
+
+
+def _settle_heap() -> None:
+    """Collect once and freeze what is left, while the agent waits for its start.
+
+    Done at the start itself, this was a full collection in N agents at the same instant
+    (at N = 100 the first boundaries' overruns); frozen objects are never scanned again.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def _running(rt: AgentRuntime, inbound: Inbound) -> None:

@@ -41,10 +41,12 @@ def counters(rt: AgentRuntime) -> dict:
             "supervisor_outages": rt.watch.outages, "supervisor_lost": rt.supervisor_lost}
 
 
-def telemetry(rt: AgentRuntime) -> Telemetry:
-    core = rt.core
-    return Telemetry(**counters(rt), x=[float(v) for v in core.x], e=float(core.error_norm),
-                     threshold=float(core.threshold))
+def telemetry(rt: AgentRuntime, step: int) -> Telemetry:
+    """The sample of ``step`` (a common telemetry step, at most a period ago: agent/runtime.py
+    sends it at the agent's own lag after it); the counters are those of now."""
+    book = rt.book
+    return Telemetry(**dict(counters(rt), step=step), x=[float(v) for v in book.x_log[step]],
+                     e=float(book.e_log[step]), threshold=float(rt.model.threshold(step)))
 
 
 def summary(rt: AgentRuntime) -> Summary:

@@ -3,7 +3,8 @@
 ::
 
     HANDSHAKE --handshake(hash ok)--> RELAYING --rounds done--> INITIAL --every initial record-->
-    READY --start--> RUNNING --step S--> SUMMARY_SENT --stop / stop grace--> STOPPED
+    READY --start--> RUNNING --step S--> FINISHING --next boundary--> SUMMARY_SENT
+    --stop / stop grace--> STOPPED
     (restore) RESTORING --router matched / MATCH_TIMEOUT_S--> RUNNING
 
 From every phase: a stop (control message or signal) or the supervisor gone for its grace sends
@@ -25,6 +26,7 @@ class Phase(Enum):
     READY = "ready, waiting for the start"
     RESTORING = "restoring, waiting for the router to match"
     RUNNING = "running"
+    FINISHING = "last step done, the summary goes at the next boundary"
     SUMMARY_SENT = "summary sent, waiting for the stop"
     STOPPED = "stopped"
 

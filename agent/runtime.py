@@ -36,13 +36,26 @@ from protocol.scenario import Scenario
 # connect(put, clock_reply, neighbours) -> the link the runtime publishes on
 Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
 # telemetry at most this often on the wall clock, whatever the scale (--telemetry-every is
-# the least number of steps between two)
-TELEMETRY_PERIOD_S = 0.1
+# the least number of steps between two): 5 a second, more than the live dashboard's 4
+# redraws (at 10 a second, the 100 agents' telemetry was a fifth of a run's CPU: encoding,
+# both Zenoh ends, the supervisor's decoding and its log)
+TELEMETRY_PERIOD_S = 0.2
 # agent i takes its boundaries (i - 1) / N of this fraction of a step after the deadline, so
 # that N agents do not all wake at the same instant; a record made at step s is needed at
 # s + 1: with the spread a record still has at least 3/4 of a step of wall time to arrive (a
 # slower one is late: applied exactly at its stamp and counted, as without the spread)
 PHASE_SPREAD = 0.25
+
+
+def telemetry_lag(agent: int, N: int, every: int) -> int:
+    """Steps after each telemetry step at which agent ``agent`` sends its sample of it.
+
+    The dashboard's consensus error needs every agent's state at the same steps, but N agents
+    publishing at one boundary is a burst the router, the supervisor and both cores feel (at
+    N = 100 it made the telemetry steps the overrun steps); spread by id over the period, the
+    samples of one step still all arrive within a period.
+    """
+    return (agent - 1) * every // N
 
 
 def phase_offset(agent: int, N: int) -> float:
@@ -97,6 +110,7 @@ class AgentRuntime:
         self.t0 = self.scale = 0.0
         self.S = scenario.run.steps
         self.telemetry_every = opts.telemetry_every
+        self.telemetry_lag = 0
         self.ignored_controls = 0
         self.relays: list = []
         self.hs: Handshake | None = None
@@ -132,6 +146,8 @@ class AgentRuntime:
                 self._step()
             elif self.phase is Phase.RESTORING:
                 self._resume()  # not matched in MATCH_TIMEOUT_S: publish anyway
+            elif self.phase is Phase.FINISHING:
+                self._finish()
             elif self.phase is Phase.SUMMARY_SENT:
                 self._to(Phase.STOPPED)
 
@@ -158,6 +174,13 @@ class AgentRuntime:
             self._to(Phase.STOPPED)
         else:
             self._to(Phase.SUMMARY_SENT, self.clk.monotonic() + self.opts.stop_grace)
+
+    def _finish(self) -> None:
+        """The boundary after the last: the samples still owed, then the summary."""
+        s = self.core.s
+        for late in range(s - self.telemetry_lag + 1, s + 1):
+            self._telemetry(late)  # a common step of the last period, not yet sent
+        self._end()
 
     def _stop(self) -> None:
         self.stopping = True
@@ -213,20 +236,20 @@ class AgentRuntime:
         self.clock = clock = RealTimeClock(self.t0, self.sc.run.h, self.scale, self.opts.clock_offset,
                                            wall=self.clk.time, **self.clock_before)
         per_period = TELEMETRY_PERIOD_S / clock.step_wall  # inf for a scale near 1e308
-        self.telemetry_every = max(self.opts.telemetry_every, math.ceil(per_period - 1e-9)
-                                   if math.isfinite(per_period) else self.sc.run.steps)
+        self.telemetry_every = every = max(self.opts.telemetry_every, math.ceil(per_period - 1e-9)
+                                           if math.isfinite(per_period) else self.sc.run.steps)
+        self.telemetry_lag = telemetry_lag(self.id, self.model.N, every)
         self.offset = phase_offset(self.id, self.model.N) * clock.step_wall
         self._next_boundary()
 
     def _next_boundary(self, mono: float | None = None, wall: float | None = None) -> None:
         """Wait for the next boundary; ``mono`` and ``wall``: one instant on both clocks."""
         s = self.core.s
-        if s >= self.S:
-            self._end()
-            return
         if mono is None:
             mono, wall = self.clk.monotonic(), self.now()
-        self.phase = Phase.RUNNING
+        # the summaries (and the last samples) wait one boundary: sent at the last one, N of
+        # them were a burst that made the agents later in the step miss that last boundary
+        self.phase = Phase.RUNNING if s < self.S else Phase.FINISHING
         self.due = mono + (self.clock.t0 + (s + 1) * self.clock.step_wall + self.offset) - wall
 
     def _step(self) -> None:
@@ -235,17 +258,20 @@ class AgentRuntime:
         self.clock.mark(core.s + 1, wall - self.offset)  # lag behind its own phase
         if self.inbox.missing:
             self._refetch()
-        rec = core.advance()
+        rec = core.step()
         if rec is not None:
             self.out.record(rec)
-        core.control()
         self.book.step(core)
         if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
             restore.snapshot(self, now=False)
-        # every agent at the same steps: the dashboard's consensus error needs a step all reported
-        if core.s % self.telemetry_every == 0:
-            self.out.status(telemetry(self))
+        self._telemetry(core.s - self.telemetry_lag)
         self._next_boundary(mono, wall)
+
+    def _telemetry(self, common: int) -> None:
+        """The sample of step ``common`` if it is a telemetry step (sent ``telemetry_lag``
+        steps after it)."""
+        if common > 0 and common % self.telemetry_every == 0:
+            self.out.status(telemetry(self, common))
 
     def _restore(self) -> None:
         self.restored_from = restore.load_into(self)

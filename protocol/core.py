@@ -8,6 +8,8 @@ reference simulator and the network agent run the very same code
 
 from __future__ import annotations
 
+import copy
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,7 +23,8 @@ DEFAULT_HISTORY = 1024
 # disturbance samples drawn at once: the same stream as one draw per step, fewer calls
 NOISE_BATCH = 256
 # rebuilt from the scenario on restore, not checkpointed
-_REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others")
+_REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others",
+            "quick")
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,6 +91,8 @@ class AgentCore:
         self.rng = np.random.default_rng([sc.run.seed, agent_id])
         self.noise_scale = self.sigma * np.sqrt(self.h)
         self.maths = step_maths(model.Ad, model.Bd, model.K, model.error_map, model.net.floats)
+        # whether step() may take the one-piece quiet step (_quiet)
+        self.quick = model.net.floats and not self.periodic
         self.noise: list = []  # drawn rows, next last
         self.in_nb = sc.graph.in_neighbours(self.k)
         self.weights = {j: float(model.adj[self.k, j]) for j in self.in_nb}
@@ -141,6 +146,7 @@ class AgentCore:
         missing = [j + 1 for j in self.in_nb if j not in self.recv]
         if missing:
             raise RuntimeError(f"agent {self.id}: no initial record from agents {missing}")
+        self.net.warm([self.k, *self.in_nb])
         self._control()
 
     # ---- one boundary ----------------------------------------------------------
@@ -157,6 +163,93 @@ class AgentCore:
         if self.periodic or self.error_norm >= self.threshold:
             return self.fresh_record()
         return None
+
+    def step(self) -> Record | None:
+        """One whole boundary of this agent alone: :meth:`advance`, then :meth:`control`.
+
+        What an agent does at its boundary (the reference delivers the other agents' records
+        between the two). A quiet step of the float arithmetic is done in one piece
+        (:meth:`_quiet`), with the very same operations in the same order.
+        """
+        if self.quick and not self.pending:
+            quiet = self._quiet()
+            if quiet is not None:
+                return quiet or None
+        rec = self.advance()
+        self.control()
+        return rec
+
+    def rehearse(self, steps: int = 3) -> None:
+        """Step a throwaway copy of this core ``steps`` times; this core is unchanged.
+
+        What a forked agent does before its start: the first steps after a fork touch
+        inherited pages (a copy-on-write fault each) and code met for the first time; at the
+        start itself that was every agent at once, late by several steps at scale 16.
+        """
+        twin = AgentCore.restore(self.model, self.id, copy.deepcopy(self.state()))
+        for _ in range(steps):
+            twin.step()
+
+    def _quiet(self):
+        """The quiet step inline, or None (nothing changed) when a track leaves its block.
+
+        Returns False for a quiet step done, or the event's record (control done too). One
+        function, locals only: on a cold cache every distinct piece of code and object a
+        step touches costs microseconds (protocol/stepmaths.py); this is the step of
+        :meth:`advance` and :meth:`control` with no record due (and not the periodic rule).
+        """
+        s = self.s + 1
+        own, recv = self.own, self.recv
+        if s > own.end:
+            return None
+        for j in self.weights:
+            if s > recv[j].end:
+                return None
+        m = self.maths
+        x, u = self.x, self.u
+        z = self._draw() if self.sigma > 0 else None
+        out = []
+        for r, (ra, rb) in enumerate(m.AB):
+            ax = 0.0
+            for a, v in zip(ra, x):
+                ax += a * v
+            bu = 0.0
+            for b, w in zip(rb, u):
+                bu += b * w
+            xr = ax + bu
+            if z is not None:
+                xr += self.noise_scale * z[r]
+            out.append(xr)
+        self.x = x = out
+        self.s = s
+        self.hist_x[s % self.H] = x
+        xhat = own.ahead[s - own.base - 1]
+        if m.E is None:
+            acc = 0.0
+            for a, b in zip(xhat, x):
+                acc += (a - b) * (a - b)
+            self.error_norm = err = math.sqrt(acc)
+        else:
+            self.error_norm = err = m.error(xhat, x)
+        self.threshold = thr = self.model.threshold(s)
+        rec = False
+        if err >= thr:
+            rec = self.fresh_record()
+            xhat = self.own.at(self.net, s)
+        deg = self.degree
+        acc = [deg * c for c in xhat]
+        for j, a in self.weights.items():
+            t = recv[j]
+            for c, d in enumerate(t.ahead[s - t.base - 1]):
+                acc[c] -= a * d
+        uo = []
+        for row in m.K:
+            v = 0.0
+            for a, b in zip(row, acc):
+                v += a * b
+            uo.append(v)
+        self.u = uo
+        return rec
 
     def control(self) -> None:
         """Phase 5: with ``delay = 0`` first apply this boundary's records, then ``u_i``."""

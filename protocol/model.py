@@ -40,7 +40,8 @@ def prebuild(scenario: Scenario) -> None:
     fingerprint in this process, or in a process forked from it, starts from its matrices."""
     key = fingerprint(scenario)
     if key not in _PREBUILT:
-        _PREBUILT[key] = Model(scenario)
+        _PREBUILT[key] = model = Model(scenario)
+        model.net.warm(range(model.N))  # shared by every agent forked after this
 
 
 class Model:

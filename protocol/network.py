@@ -107,6 +107,15 @@ class NetworkMap:
             m += 1
         return X
 
+    def warm(self, js) -> None:
+        """Compute now what the steps will read: ``F^K`` (a block's advance) and the
+        look-ahead rows of agents ``js``; otherwise the first block boundary of a run pays a
+        squaring of the network map, in every agent at nearly the same step."""
+        if self.with_theta:
+            self.power(self.K.bit_length() - 1)
+            for j in js:
+                self.rows(j)
+
     # ---- look-ahead ---------------------------------------------------------------
     def slot(self, j: int) -> slice:
         """Rows of agent j's predicted state inside a network vector."""

@@ -42,6 +42,9 @@ WHO_EVERY_S = 5.0
 EXIT_CODE_WAIT_S = 2.0  # how long an exit may wait for its code from the fork server
 # the dashboard (and the router check without an etcnet router's token) this often
 REFRESH_S = 1.0
+# while the agents run, what arrived is taken in batches at most this often: N agents'
+# telemetry woke the supervisor once a message, and the wake-up was half of its CPU
+BATCH_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -261,7 +264,7 @@ class Supervisor:
                     self.rec.dashboard(dash.refresh())
                     next_line += REFRESH_S
                     self.router_check = True
-                self._pump(min(next_line, hard_end))
+                self._pump(min(next_line, hard_end), batch=BATCH_S)
             self.rec.dashboard(dash.refresh())
 
     def _stop(self) -> None:
@@ -284,15 +287,22 @@ class Supervisor:
     def _control(self, body: Handshake | Start | Stop) -> None:
         self.link.publish(encode(Control(self.run, body)))
 
-    def _pump(self, until: float) -> None:
+    def _pump(self, until: float, batch: float = 0.0) -> None:
         """Block until something arrives or the earliest deadline (``until``, the fleet's),
-        take everything that came in arrival order, then judge what is due."""
+        take everything that came in arrival order, then judge what is due.
+
+        ``batch``: after the first item, let more arrive for this long (never past the
+        deadline) before taking them, so that a stream of telemetry is one wake-up a batch.
+        """
         due = self.fleet.next_deadline()
         due = until if due is None else min(until, due)
         try:
             self._take(*self.q.get(timeout=max(0.0, due - time.time())))
         except queue.Empty:
             self.router_check = True
+        else:
+            if batch > 0:
+                time.sleep(max(0.0, min(batch, due - time.time())))
         while True:
             try:
                 self._take(*self.q.get_nowait())

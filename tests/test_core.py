@@ -207,3 +207,46 @@ def test_restored_core_continues_exactly_and_coasts_open_loop(paper):
     assert (rec.seq, rec.step) == (seq + 1, s + 40) and back.error_norm >= 0
     with pytest.raises(ValueError, match="expected agent 2"):
         AgentCore.restore(me.model, 2, me.state())
+
+
+@pytest.mark.parametrize("name", ["paper", "ring10", "unstable", "disturbed"])
+@pytest.mark.parametrize("rule", ["predictor", "predictor-zoh", "predictor-rebase"])
+def test_one_piece_step_equals_advance_then_control_bit_for_bit(name, rule):
+    # an agent's boundary is core.step(): its quiet step in one piece must be the very same
+    # arithmetic as advance() then control(), events and arriving records included
+    import dataclasses
+
+    sc = load(SCENARIOS / f"{name}.toml")
+    sc = dataclasses.replace(sc, trigger=dataclasses.replace(sc.trigger, rule=rule))
+    model = Model(sc)
+    runs = []
+    for one_piece in (False, True):
+        cores = [AgentCore(model, i + 1) for i in range(model.N)]
+        thetas, _ = run_handshake(model)
+        for rec in [c.initial_record(th) for c, th in zip(cores, thetas)]:
+            for i in sc.graph.out_neighbours(rec.agent - 1):
+                cores[i].receive_initial(rec)
+        for c in cores:
+            c.begin()
+        xs = []
+        for _ in range(sc.run.steps):
+            made = []
+            for c in cores:
+                if one_piece:
+                    rec = c.step()
+                else:
+                    rec = c.advance()
+                    c.control()
+                if rec is not None:
+                    made.append(rec)
+            for rec in made:  # due at the next boundary (delay 1)
+                for i in sc.graph.out_neighbours(rec.agent - 1):
+                    cores[i].receive(rec)
+            xs.append([[*c.x, c.error_norm, *c.u] for c in cores])
+        runs.append((np.array(xs), [c.counters.event_steps for c in cores]))
+    assert sc.run.delay == 1
+    (x0, ev0), (x1, ev1) = runs
+    if rule == "predictor" or name == "disturbed":  # the exact predictors have no event else
+        assert sum(map(len, ev0)) >= 20  # the event path ran
+    assert ev0 == ev1
+    assert np.array_equal(x0, x1)

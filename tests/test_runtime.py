@@ -77,12 +77,14 @@ def test_the_papers_six_agents_equal_the_reference_bit_for_bit(paper):
     t0 = _start(net)
     net.run()
     _assert_reference(net)
-    # T ended the run: the fake clock stands at the last agent's last boundary, t0 + T / scale
-    # plus its phase; every agent had its own phase, all within a quarter of a step
+    # T ended the run: the fake clock stands one boundary after the last agent's last one
+    # (the summaries wait for it), t0 + T / scale + a step plus its phase; every agent had its
+    # own phase, all within a quarter of a step
     step = paper.run.h / SCALE
     offsets = sorted(rt.offset for rt in net.runtimes.values())
     assert len(set(offsets)) == 6 and 0.0 <= offsets[0] and offsets[-1] < step / 4
-    assert net.clock.time() - t0 == pytest.approx(paper.run.T / SCALE + offsets[-1], abs=1e-6)  # wall ulp
+    assert net.clock.time() - t0 == pytest.approx(paper.run.T / SCALE + step + offsets[-1],
+                                                  abs=1e-6)  # wall ulp
     assert sum(len(net.links[i].published["handshake"]) for i in net.links) > 0
 
 
