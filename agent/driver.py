@@ -31,7 +31,6 @@ def drive(rt: AgentRuntime, inbound: Inbound) -> None:
     try:
         while rt.phase is not Phase.STOPPED:
             if not collected and rt.phase in (Phase.READY, Phase.RUNNING):
-                rt.core.rehearse()
                 _settle_heap()
                 collected = True
             if rt.phase is Phase.RUNNING:

@@ -47,6 +47,12 @@ TELEMETRY_PERIOD_S = 0.2
 PHASE_SPREAD = 0.25
 
 
+# boundaries rehearsed on a twin of the core just before the first: the first steps after the
+# wait for the start found code, matrices and pages cold in every agent at once (overruns at
+# steps 1-4, at scale 16 in most runs); rehearsed, the first real step is like any other
+PREROLL_STEPS = 5
+
+
 def telemetry_lag(agent: int, N: int, every: int) -> int:
     """Steps after each telemetry step at which agent ``agent`` sends its sample of it.
 
@@ -111,6 +117,8 @@ class AgentRuntime:
         self.S = scenario.run.steps
         self.telemetry_every = opts.telemetry_every
         self.telemetry_lag = 0
+        self.preroll = 0  # boundaries still to rehearse on ``twin`` before the first
+        self.twin: AgentCore | None = None
         self.ignored_controls = 0
         self.relays: list = []
         self.hs: Handshake | None = None
@@ -240,6 +248,9 @@ class AgentRuntime:
                                            if math.isfinite(per_period) else self.sc.run.steps)
         self.telemetry_lag = telemetry_lag(self.id, self.model.N, every)
         self.offset = phase_offset(self.id, self.model.N) * clock.step_wall
+        fresh = self.core.s == 0  # a restored agent resumes at once, nothing to rehearse
+        self.preroll = PREROLL_STEPS if fresh else 0
+        self.twin = self.core.twin() if fresh else None
         self._next_boundary()
 
     def _next_boundary(self, mono: float | None = None, wall: float | None = None) -> None:
@@ -250,11 +261,15 @@ class AgentRuntime:
         # the summaries (and the last samples) wait one boundary: sent at the last one, N of
         # them were a burst that made the agents later in the step miss that last boundary
         self.phase = Phase.RUNNING if s < self.S else Phase.FINISHING
-        self.due = mono + (self.clock.t0 + (s + 1) * self.clock.step_wall + self.offset) - wall
+        self.due = mono + (self.clock.t0 + (s + 1 - self.preroll) * self.clock.step_wall
+                           + self.offset) - wall
 
     def _step(self) -> None:
         """One boundary: records were taken as they arrived, the core queued them."""
         core, mono, wall = self.core, self.clk.monotonic(), self.now()
+        if self.preroll:
+            self._rehearse(mono, wall)
+            return
         self.clock.mark(core.s + 1, wall - self.offset)  # lag behind its own phase
         if self.inbox.missing:
             self._refetch()
@@ -265,6 +280,14 @@ class AgentRuntime:
         if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
             restore.snapshot(self, now=False)
         self._telemetry(core.s - self.telemetry_lag)
+        self._next_boundary(mono, wall)
+
+    def _rehearse(self, mono: float, wall: float) -> None:
+        """A boundary before the first: the twin steps (nothing is sent, nothing counted)."""
+        self.twin.step()
+        self.preroll -= 1
+        if not self.preroll:
+            self.twin = None
         self._next_boundary(mono, wall)
 
     def _telemetry(self, common: int) -> None:

@@ -1,6 +1,7 @@
 """Scale: launch time, CPU per agent-step and overruns of real runs, beside the floor loop.
 
 Usage: python bench/scale.py [--sizes 6,20,50,100,200] [--T 4] [--scale 1] [--clean 0.25,0.5,1,2]
+                             [--repeat 1]
 
 For each N (the paper's example for 6, random digraphs with a spanning tree otherwise), one
 ``etcnet run`` at ``--scale``: seconds from launch to the start (t0), CPU per agent-step in the
@@ -10,7 +11,9 @@ reference. Then, in the same invocation, N floor processes (``bench/floor.py``: 
 of an ``etcnet router``, 3 subscribers drained each step, a put every 50 steps, a 2 x 2
 matrix-vector product, a sleep to the deadline) for the same wall time, and the ratio.
 With ``--clean``, each N is also run at those scales until the first with an overrun or a late
-record, to give the largest clean scale.
+record, to give the largest clean scale. With ``--repeat R``, each N runs R pairs (a real run,
+then its floor), every pair on its own row, and a median row after them (this machine's CPU
+per step moves by up to 2x from one minute to the next, the floor's as much as the runs').
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -130,12 +134,36 @@ def clean_scale(text: str, N: int, scales: list[float], T: float, tmp: Path) -> 
     return best
 
 
+def figures(r: dict, f: dict) -> dict:
+    """One pair's row: the run's figures, its floor and the ratio."""
+    floor = f["agent_us"] + f["router_us"]
+    return {"start": r["launch_to_start"], "agent": r["agent_us"], "sup": r["sup_us"], "floor": floor,
+            "ratio": (r["agent_us"] + r["sup_us"]) / floor, "overruns": r["overruns"],
+            "per1000": 1e3 * r["overruns"] / r["agent_steps"], "late": r["late"],
+            "lag": r["max_lag_ms"], "equal": r["equal"], "lost": r["lost"],
+            "floor_overruns": f["overruns"]}
+
+
+def median_of(pairs: list[dict]) -> dict:
+    """The median of every figure over the pairs (equal: all equal; late, lost: the worst)."""
+    med = {k: statistics.median(p[k] for p in pairs) for k in pairs[0] if k not in ("equal", "late", "lost")}
+    return {**med, "equal": all(p["equal"] for p in pairs), "late": max(p["late"] for p in pairs),
+            "lost": max(p["lost"] for p in pairs)}
+
+
+def row(label: str, p: dict, clean) -> str:
+    return (f"{label:>4} {p['start']:>8.1f} {p['agent']:>9.0f} {p['sup']:>7.0f} {p['floor']:>9.0f} "
+            f"{p['ratio']:>6.2f} {p['overruns']:>9.0f} {p['per1000']:>9.2f} {p['late']:>5} "
+            f"{p['lag']:>7.1f} {str(p['equal']):>5} {p['lost']:>5} {p['floor_overruns']:>9.0f} {clean:>6}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="6,20,50,100,200")
     ap.add_argument("--T", type=float, default=4.0)
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--clean", default="", help="scales to try for the largest clean one, e.g. 0.5,1,2,4")
+    ap.add_argument("--repeat", type=int, default=1, help="pairs (run, floor) per N; median row after")
     a = ap.parse_args()
     head = (f"{'N':>4} {'start s':>8} {'agent us':>9} {'sup us':>7} {'floor us':>9} {'ratio':>6} "
             f"{'overruns':>9} {'per 1000':>9} {'late':>5} {'lag ms':>7} {'=ref':>5} {'lost':>5} "
@@ -144,21 +172,22 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for N in (int(n) for n in a.sizes.split(",")):
             text = paper(a.T) if N == 6 else random_scenario(N, a.T)
-            r = real_run(text, N, a.scale, a.T, Path(tmp))
-            f = floor_run(N, a.scale, a.T)
+            pairs = []
+            for _ in range(a.repeat):
+                r = real_run(text, N, a.scale, a.T, Path(tmp))
+                f = floor_run(N, a.scale, a.T)
+                if "error" in r or "overruns" not in r:
+                    rows.append(f"{N:>4} run failed: {r.get('error', r)}")
+                else:
+                    pairs.append(figures(r, f))
+                    rows.append(row(str(N), pairs[-1], "-"))
+                print(rows[-1], file=sys.stderr, flush=True)
             best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], a.T, Path(tmp)) \
                 if a.clean else None
-            if "error" in r or "overruns" not in r:
-                rows.append(f"{N:>4} run failed: {r.get('error', r)}")
-            else:
-                total = r["agent_us"] + r["sup_us"]
-                floor_total = f["agent_us"] + f["router_us"]
-                rows.append(f"{N:>4} {r['launch_to_start']:>8.1f} {r['agent_us']:>9.0f} {r['sup_us']:>7.0f} "
-                            f"{floor_total:>9.0f} {total / floor_total:>6.2f} {r['overruns']:>9} "
-                            f"{1e3 * r['overruns'] / r['agent_steps']:>9.2f} {r['late']:>5} "
-                            f"{r['max_lag_ms']:>7.1f} {str(r['equal']):>5} {r['lost']:>5} "
-                            f"{f['overruns']:>9} {best if best is not None else '-':>6}")
-            print(rows[-1], file=sys.stderr, flush=True)
+            if pairs and (a.repeat > 1 or a.clean):
+                rows.append(row(f"{N} median" if a.repeat > 1 else str(N), median_of(pairs),
+                                best if best is not None else "-"))
+                print(rows[-1], file=sys.stderr, flush=True)
     print(f"scale {a.scale:g}, T = {a.T:g} s, h = {H}; CPU per agent-step in us "
           "(agent: the agent processes; sup: supervisor with its embedded router; floor: floor "
           "processes plus their router; ratio: (agent + sup) / floor)")

@@ -179,16 +179,10 @@ class AgentCore:
         self.control()
         return rec
 
-    def rehearse(self, steps: int = 3) -> None:
-        """Step a throwaway copy of this core ``steps`` times; this core is unchanged.
-
-        What a forked agent does before its start: the first steps after a fork touch
-        inherited pages (a copy-on-write fault each) and code met for the first time; at the
-        start itself that was every agent at once, late by several steps at scale 16.
-        """
-        twin = AgentCore.restore(self.model, self.id, copy.deepcopy(self.state()))
-        for _ in range(steps):
-            twin.step()
+    def twin(self) -> "AgentCore":
+        """A throwaway copy: its state deep-copied, the model shared; stepping it leaves this
+        core as it was (an agent rehearses its first boundaries on one, agent/runtime.py)."""
+        return AgentCore.restore(self.model, self.id, copy.deepcopy(self.state()))
 
     def _quiet(self):
         """The quiet step inline, or None (nothing changed) when a track leaves its block.

@@ -299,3 +299,20 @@ def test_a_start_at_the_largest_finite_scale_runs_to_the_end(paper):
     got = _summaries(net)
     assert sorted(got) == list(range(1, sc.N + 1))
     assert all(s.step == sc.run.steps for s in got.values())
+
+
+def test_the_first_boundaries_are_rehearsed_on_a_twin_before_t0(paper):
+    # PREROLL_STEPS boundaries before t0 step a throwaway twin: nothing sent, nothing counted,
+    # the real core still at step 0 when t0 comes
+    net = _net(paper)
+    t0 = _start(net)
+    step = paper.run.h / SCALE
+    net.run(net.when(lambda rt: rt.preroll == 0))
+    # the last rehearsal is at t0 (plus the agent's phase), the first real boundary a step later
+    assert t0 - step / 2 < net.clock.time() < t0 + step / 4
+    for rt in net.runtimes.values():
+        assert rt.twin is None and rt.core.s == 0 and rt.core.counters.events == 0
+        assert rt.clock.overruns == 0 and rt.clock.max_lag == 0.0
+        assert len(net.links[rt.id].published["event"]) == 1  # the initial record only
+    net.run(net.when(lambda rt: rt.core.s >= 1))
+    assert net.clock.time() >= t0 + step
