@@ -35,6 +35,17 @@ def cpu_seconds(pid: int, thread: bool = False) -> float:
     return (int(fields[11]) + int(fields[12])) / TICKS
 
 
+def run_ns(pid: int) -> int:
+    """Nanoseconds every thread of ``pid`` has run (the scheduler's own account)."""
+    total = 0
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            total += int((task / "schedstat").read_text().split()[0])
+        except (FileNotFoundError, ProcessLookupError):
+            continue  # a thread that ended between the listing and the read
+    return total
+
+
 def random_scenario(N: int, T: float, seed: int = 1) -> str:
     return random_scenario_text(N, T, seed)
 

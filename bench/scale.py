@@ -5,7 +5,7 @@ Usage: python bench/scale.py [--sizes 6,20,50,100,200] [--T 4] [--scale 1] [--cl
 
 For each N (the paper's example for 6, random digraphs with a spanning tree otherwise), one
 ``etcnet run`` at ``--scale``: seconds from launch to the start (t0), CPU per agent-step in the
-real-time phase (the middle 80 % of it, read from /proc: the agents apart from the supervisor,
+real-time phase (the middle 80 % of it, read from /proc/*/task/*/schedstat: the agents apart from the supervisor,
 whose process holds the embedded router), overruns, late records, max lag, equality with the
 reference. Then, in the same invocation, N floor processes (``bench/floor.py``: a client session
 of an ``etcnet router``, 3 subscribers drained each step, a put every 50 steps, a 2 x 2
@@ -30,21 +30,23 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from bench.realtime import cpu_seconds, paper, random_scenario  # noqa: E402
+from bench.realtime import paper, random_scenario, run_ns  # noqa: E402
 from supervisor.session import free_port  # noqa: E402
 
 H = 0.01
 
 
 def cpu_of(pids: list[int]) -> float:
-    """CPU seconds of the live processes among ``pids`` (threads included)."""
-    total = 0.0
+    """CPU seconds of the live processes among ``pids``, every thread, from the scheduler's
+    own account in nanoseconds (/proc/<pid>/task/*/schedstat): the 10 ms ticks of
+    /proc/<pid>/stat are too coarse for the 0.2 s window of a T = 4 s run at scale 16."""
+    total = 0
     for pid in pids:
         try:
-            total += cpu_seconds(pid)
+            total += run_ns(pid)
         except (FileNotFoundError, ProcessLookupError):
             continue
-    return total
+    return total / 1e9
 
 
 def wait_until(instant: float) -> None:
@@ -59,7 +61,8 @@ def window(t0: float, wall: float) -> tuple[float, float]:
 
 
 def real_run(text: str, N: int, scale: float, T: float, tmp: Path) -> dict:
-    sc, out = tmp / f"s{N}-{scale:g}.toml", tmp / f"run{N}-{scale:g}"
+    sc = tmp / f"s{N}-{scale:g}.toml"
+    out = Path(tempfile.mkdtemp(prefix=f"run{N}-{scale:g}-", dir=tmp))  # its own folder each run
     sc.write_text(text)
     launch = time.time()
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(sc), "--scale", str(scale),

@@ -25,21 +25,10 @@ import zenoh
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bench.realtime import TICKS, cpu_seconds, random_scenario  # noqa: E402
+from bench.realtime import TICKS, cpu_seconds, random_scenario, run_ns  # noqa: E402
 from protocol import keys  # noqa: E402
 from supervisor.session import free_port, make_config  # noqa: E402
 from transport.liveliness import live_tokens  # noqa: E402
-
-
-def run_ns(pid: int) -> int:
-    """Nanoseconds every thread of ``pid`` has run (the scheduler's own account)."""
-    total = 0
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        try:
-            total += int((task / "schedstat").read_text().split()[0])
-        except (FileNotFoundError, ProcessLookupError):
-            continue  # a thread that ended between the listing and the read
-    return total
 
 
 def main() -> None:
