@@ -9,7 +9,6 @@ reference simulator and the network agent run the very same code
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -187,10 +186,11 @@ class AgentCore:
     def _quiet(self):
         """The quiet step inline, or None (nothing changed) when a track leaves its block.
 
-        Returns False for a quiet step done, or the event's record (control done too). One
-        function, locals only: on a cold cache every distinct piece of code and object a
-        step touches costs microseconds (protocol/stepmaths.py); this is the step of
-        :meth:`advance` and :meth:`control` with no record due (and not the periodic rule).
+        Returns False for a quiet step done, or the event's record (control done too). The
+        step of :meth:`advance` and :meth:`control` with no record due (and not the periodic
+        rule), the same arithmetic (the maths object's), without the lookups and checks that
+        only a record or a block's end needs: on a cold cache every distinct piece of code a
+        step touches costs microseconds (protocol/stepmaths.py).
         """
         s = self.s + 1
         own, recv = self.own, self.recv
@@ -200,49 +200,19 @@ class AgentCore:
             if s > recv[j].end:
                 return None
         m = self.maths
-        x, u = self.x, self.u
         z = self._draw() if self.sigma > 0 else None
-        out = []
-        for r, (ra, rb) in enumerate(m.AB):
-            ax = 0.0
-            for a, v in zip(ra, x):
-                ax += a * v
-            bu = 0.0
-            for b, w in zip(rb, u):
-                bu += b * w
-            xr = ax + bu
-            if z is not None:
-                xr += self.noise_scale * z[r]
-            out.append(xr)
-        self.x = x = out
+        self.x = x = m.plant(self.x, self.u, z, self.noise_scale)
         self.s = s
         self.hist_x[s % self.H] = x
         xhat = own.ahead[s - own.base - 1]
-        if m.E is None:
-            acc = 0.0
-            for a, b in zip(xhat, x):
-                acc += (a - b) * (a - b)
-            self.error_norm = err = math.sqrt(acc)
-        else:
-            self.error_norm = err = m.error(xhat, x)
+        self.error_norm = err = m.error(xhat, x)
         self.threshold = thr = self.model.threshold(s)
         rec = False
         if err >= thr:
             rec = self.fresh_record()
             xhat = self.own.at(self.net, s)
-        deg = self.degree
-        acc = [deg * c for c in xhat]
-        for j, a in self.weights.items():
-            t = recv[j]
-            for c, d in enumerate(t.ahead[s - t.base - 1]):
-                acc[c] -= a * d
-        uo = []
-        for row in m.K:
-            v = 0.0
-            for a, b in zip(row, acc):
-                v += a * b
-            uo.append(v)
-        self.u = uo
+        self.u = m.control(self.degree, xhat, [(a, recv[j].ahead[s - recv[j].base - 1])
+                                               for j, a in self.weights.items()])
         return rec
 
     def control(self) -> None:

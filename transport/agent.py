@@ -13,7 +13,7 @@ from typing import Any, Callable
 import zenoh
 
 from protocol import keys
-from transport.samples import BLOCK
+from transport.samples import BLOCK, PUT
 from transport.samples import liveliness as _liveliness
 from transport.samples import payload as _payload
 
@@ -67,7 +67,10 @@ class AgentLink:
         # a record's arrival is stamped here, where it enters the process (bench/latency.py)
         stamped = lambda j: (  # noqa: E731
             lambda sample: put("event", j, sample.payload.to_bytes(), time.time()))
-        self.pubs = {t: session.declare_publisher(key(t), **BLOCK) for t in ("event", "handshake", "status")}
+        # declared for its matching status only (a restored agent waits for it); every put goes
+        # on the session (transport/samples.py: PUT)
+        self.pubs = {"event": session.declare_publisher(key("event"), **BLOCK)}
+        self.keys = {t: zenoh.KeyExpr(key(t)) for t in ("event", "handshake", "status")}
         self.decl: list[Any] = [
             *(session.declare_subscriber(key("event", j), stamped(j)) for j in neighbours),
             *(session.declare_subscriber(key("handshake", j), handler("relay", j)) for j in neighbours),
@@ -91,7 +94,7 @@ class AgentLink:
 
     def publish(self, topic: str, payload: bytes) -> None:
         """``topic``: event, handshake or status (reliable, congestion control BLOCK)."""
-        self.pubs[topic].put(payload)
+        self.s.put(self.keys[topic], payload, **PUT)
 
     def matching(self) -> bool:
         """Whether the router knows a subscriber of our records yet."""

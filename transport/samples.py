@@ -6,6 +6,12 @@ import zenoh
 
 # every etcnet publication: reliable, and a full queue blocks the sender rather than dropping
 BLOCK = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+# the same for Session.put (reliable is its default). Every etcnet message is put on the session,
+# not through a declared publisher: since Zenoh 1.0 a declared publisher filters its writes on
+# the subscribers the router has told it of so far, and a put made before that news arrived is
+# dropped without a word (at N = 200 under load: handshake relays lost, the start stuck for ever);
+# a session put always goes to the router, which knows every subscriber whose token we saw
+PUT = dict(congestion_control=zenoh.CongestionControl.BLOCK)
 
 
 def payload(sample: zenoh.Sample) -> bytes:

@@ -20,7 +20,7 @@ from typing import Any, Callable
 import zenoh
 
 from protocol import keys
-from transport.samples import BLOCK
+from transport.samples import PUT
 from transport.samples import liveliness as _liveliness
 from transport.samples import payload as _payload
 
@@ -79,14 +79,13 @@ class SupervisorLink(Listener):
             # an etcnet router's token goes when our link to it does: a wake-up at once
             self.decl.append(session.liveliness().declare_subscriber(
                 keys.router_alive(), _to(put, "router", _kind), history=True))
-        self.control = session.declare_publisher(keys.control_key(run), **BLOCK)
-        self.decl.append(self.control)
+        self.control = zenoh.KeyExpr(keys.control_key(run))  # put on the session (samples.PUT)
         # the token comes last: agents that see it can be sure we listen
         self.decl.append(session.liveliness().declare_token(keys.supervisor_alive(run)))
 
     def publish(self, payload: bytes) -> None:
         """Put one control message (reliable, congestion control BLOCK)."""
-        self.control.put(payload)
+        self.s.put(self.control, payload, **PUT)
 
     def clock_replies(self, agent: int,
                       timeout: float = CLOCK_TIMEOUT_S) -> list[tuple[float, bytes]]:
