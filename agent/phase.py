@@ -7,7 +7,8 @@
     --stop / stop grace--> STOPPED
     (restore) RESTORING --router matched / MATCH_TIMEOUT_S--> RUNNING
 
-From every phase: a stop (control message or signal) or the supervisor gone for its grace sends
+RUNNING's first ``PREROLL_STEPS`` boundaries (before t0) step a throwaway twin of the core
+(agent/runtime.py): nothing is sent or counted. From every phase: a stop (control message or signal) or the supervisor gone for its grace sends
 the summary and ends in STOPPED; a handshake with another scenario's hash answers ready with our
 hash and goes to SUMMARY_SENT. Inbound items move the runtime (``take``); so does time
 (``on_time`` at ``next_deadline``: a step boundary, the match timeout, the stop grace, the

@@ -316,3 +316,35 @@ def test_the_first_boundaries_are_rehearsed_on_a_twin_before_t0(paper):
         assert len(net.links[rt.id].published["event"]) == 1  # the initial record only
     net.run(net.when(lambda rt: rt.core.s >= 1))
     assert net.clock.time() >= t0 + step
+
+
+def test_telemetry_samples_common_steps_each_agent_sending_at_its_own_lag(paper):
+    # the dashboard's consensus error needs every agent's state at the same steps; agent i
+    # sends its sample of step s at s + telemetry_lag(i): no boundary carries N samples
+    from agent.runtime import telemetry_lag
+    from protocol.bodies import Telemetry
+
+    net = _net(paper)
+    sent: dict[int, list[tuple[int, int]]] = {i: [] for i in net.runtimes}
+    for i, rt in net.runtimes.items():
+        def status(body, rt=rt, i=i, real=rt.out.status):
+            if isinstance(body, Telemetry):
+                sent[i].append((rt.core.s, body.step))
+            real(body)
+        rt.out.status = status
+    _start(net)
+    net.run()
+    _assert_reference(net)
+    every = net.runtimes[1].telemetry_every
+    S = paper.run.steps
+    common = list(range(every, S + 1, every))
+    lags = set()
+    for i, rows in sent.items():
+        assert [step for _, step in rows] == common  # the same steps for every agent
+        lag = telemetry_lag(i, paper.N, every)
+        lags.add(lag)
+        for at, step in rows:
+            # sent at its own lag after the step; what the end still owed, at the boundary
+            # after the last (with the summary)
+            assert at == step + lag or (at == S and step + lag > S)
+    assert len(lags) == paper.N and max(lags) < every  # six lags, all within one period
