@@ -22,8 +22,7 @@ DEFAULT_HISTORY = 1024
 # disturbance samples drawn at once: the same stream as one draw per step, fewer calls
 NOISE_BATCH = 256
 # rebuilt from the scenario on restore, not checkpointed
-_REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others",
-            "quick")
+_REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others")
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,8 +89,6 @@ class AgentCore:
         self.rng = np.random.default_rng([sc.run.seed, agent_id])
         self.noise_scale = self.sigma * np.sqrt(self.h)
         self.maths = step_maths(model.Ad, model.Bd, model.K, model.error_map, model.net.floats)
-        # whether step() may take the one-piece quiet step (_quiet)
-        self.quick = model.net.floats and not self.periodic
         self.noise: list = []  # drawn rows, next last
         self.in_nb = sc.graph.in_neighbours(self.k)
         self.weights = {j: float(model.adj[self.k, j]) for j in self.in_nb}
@@ -170,7 +167,8 @@ class AgentCore:
         between the two). A quiet step of the float arithmetic is done in one piece
         (:meth:`_quiet`), with the very same operations in the same order.
         """
-        if self.quick and not self.pending:
+        # the one-piece step is the float arithmetic's (a predictor rule, hence never periodic)
+        if self.maths.floats and not self.pending:
             quiet = self._quiet()
             if quiet is not None:
                 return quiet or None
