@@ -10,6 +10,7 @@ from agent.args import Loader, options
 from agent.node import AgentNode, AgentOptions
 from agent.orphan import stop_with_parent
 from agent.session import make_config, security
+from protocol import sched
 from protocol.errors import EtcnetError
 from protocol.scenario import Scenario, load
 from transport.agent import AgentLink
@@ -35,6 +36,8 @@ def parse(argv: list[str], loader: Loader = load) -> tuple[zenoh.Config, Scenari
     """The session configuration, scenario and options of a command line (agent/args.py)."""
     a, sc, opts = options(argv, loader)
     extra = security(a.credentials, a.tls_ca, a.tls_cert, a.tls_key)
+    if a.rt_priority:
+        sched.check(a.rt_priority)  # refused here, in one line, not at the start of the run
     if a.parent:
         stop_with_parent(a.parent)
     return make_config(a.mode, a.connect, a.listen, a.config, a.cfg, extra), sc, opts

@@ -46,6 +46,9 @@ def parser() -> OneLineParser:
                    help="stop when this process (the supervisor that launched us) is gone; "
                         "under its fork server, the server")
     p.add_argument("--credentials", metavar="FILE", help="'user:password' file of a secure router")
+    p.add_argument("--rt-priority", type=integer(1), default=0, metavar="P",
+                   help="run the real-time phase under SCHED_FIFO at priority P (1-99; root or "
+                        "CAP_SYS_NICE)")
     add_zenoh_flags(p)
     return p
 
@@ -69,5 +72,5 @@ def options(argv: list[str], loader: Loader = load) -> tuple[argparse.Namespace,
             p.error(f"{flag}: expected --checkpoint DIR too")
     restore = a.restore or (a.resume and checkpoint.resumable(Path(a.checkpoint), a.id, a.run, sc.run.T))
     opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
-                        a.supervisor_grace, a.checkpoint, restore, tuple(a.connect))
+                        a.supervisor_grace, a.checkpoint, restore, tuple(a.connect), a.rt_priority)
     return a, sc, opts

@@ -20,12 +20,14 @@ import time
 from agent.inbound import Inbound
 from agent.phase import Phase
 from agent.runtime import AgentRuntime
+from protocol import sched
 
 MAX_SLEEP_S = 0.05
 
 
-def drive(rt: AgentRuntime, inbound: Inbound) -> None:
-    """Run ``rt`` until it is stopped."""
+def drive(rt: AgentRuntime, inbound: Inbound, rt_priority: int = 0) -> None:
+    """Run ``rt`` until it is stopped; ``rt_priority``: the real-time phase's threads under
+    ``SCHED_FIFO`` at this priority (0: the default scheduler throughout)."""
     rt.begin()
     collected = False
     try:
@@ -35,7 +37,7 @@ def drive(rt: AgentRuntime, inbound: Inbound) -> None:
                 collected = True
             if rt.phase is Phase.RUNNING:
                 gc.disable()
-                _running(rt, inbound)
+                _realtime(rt, inbound, rt_priority)
                 continue
             item = inbound.get(rt.next_deadline())
             if item is not None:
@@ -54,6 +56,20 @@ def _settle_heap() -> None:
     """
     gc.collect()
     gc.freeze()
+
+
+def _realtime(rt: AgentRuntime, inbound: Inbound, rt_priority: int) -> None:
+    """The boundaries, under ``SCHED_FIFO`` if asked: from the rehearsal to the last step
+    (the summaries after it, 65 KB each at N = 100, go out under the default scheduler, so
+    that they cannot keep the supervisor from its core)."""
+    if rt_priority:
+        sched.realtime(rt_priority)
+        rt.say(f"real-time phase under SCHED_FIFO at priority {rt_priority}")
+    try:
+        _running(rt, inbound)
+    finally:
+        if rt_priority:
+            sched.ordinary()
 
 
 def _running(rt: AgentRuntime, inbound: Inbound) -> None:

@@ -24,3 +24,4 @@ class AgentOptions:
     checkpoint_dir: str | None = None
     restore: bool = False
     connect: tuple[str, ...] = ()
+    rt_priority: int = 0  # SCHED_FIFO priority of the real-time phase (protocol/sched.py); 0: off

@@ -14,12 +14,19 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from protocol import sched  # noqa: E402
 
-def main(agent: int, n: int, endpoint: str, t0: float, steps: int, period: float) -> dict:
-    """Run the loop from wall time ``t0`` for ``steps`` steps of ``period`` seconds."""
+
+def main(agent: int, n: int, endpoint: str, t0: float, steps: int, period: float,
+         rt_priority: int = 0) -> dict:
+    """Run the loop from wall time ``t0`` for ``steps`` steps of ``period`` seconds
+    (``rt_priority``: every thread under SCHED_FIFO at it once the session is open, as an
+    agent's real-time phase with ``--rt-priority``)."""
     import zenoh
 
     conf = zenoh.Config()
@@ -33,6 +40,8 @@ def main(agent: int, n: int, endpoint: str, t0: float, steps: int, period: float
     with zenoh.open(conf) as session:
         pub = session.declare_publisher(f"floor/{agent}")
         subs = [session.declare_subscriber(f"floor/{(agent + k) % n + 1}") for k in range(3)]
+        if rt_priority:
+            sched.realtime(rt_priority)
         for s in range(1, steps + 1):
             deadline = t0 + s * period
             delay = deadline - time.time()
@@ -60,6 +69,7 @@ if __name__ == "__main__":
     ap.add_argument("--t0", type=float, required=True)
     ap.add_argument("--steps", type=int, required=True)
     ap.add_argument("--period", type=float, required=True)
+    ap.add_argument("--rt-priority", type=int, default=0)
     a = ap.parse_args()
-    print(json.dumps(main(a.id, a.n, a.endpoint, a.t0, a.steps, a.period)), flush=True)
+    print(json.dumps(main(a.id, a.n, a.endpoint, a.t0, a.steps, a.period, a.rt_priority)), flush=True)
     sys.exit(0)

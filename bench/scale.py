@@ -1,7 +1,7 @@
 """Scale: launch time, CPU per agent-step and overruns of real runs, beside the floor loop.
 
 Usage: python bench/scale.py [--sizes 6,20,50,100,200] [--T 4] [--scale 1] [--clean 0.25,0.5,1,2]
-                             [--repeat 1]
+                             [--repeat 1] [--rt-priority P]
 
 For each N (the paper's example for 6, random digraphs with a spanning tree otherwise), one
 ``etcnet run`` at ``--scale``: seconds from launch to the start (t0), CPU per agent-step in the
@@ -14,6 +14,8 @@ With ``--clean``, each N is also run at those scales until the first with an ove
 record, to give the largest clean scale. With ``--repeat R``, each N runs R pairs (a real run,
 then its floor), every pair on its own row, and a median row after them (this machine's CPU
 per step moves by up to 2x from one minute to the next, the floor's as much as the runs').
+With ``--rt-priority P``, the agents' real-time phase (``etcnet run --rt-priority P``) and the
+floor processes run under SCHED_FIFO at P.
 """
 
 from __future__ import annotations
@@ -60,13 +62,15 @@ def window(t0: float, wall: float) -> tuple[float, float]:
     return t0 + 0.1 * wall, t0 + 0.9 * wall
 
 
-def real_run(text: str, N: int, scale: float, T: float, tmp: Path) -> dict:
+def real_run(text: str, N: int, scale: float, T: float, tmp: Path, rt_priority: int = 0) -> dict:
     sc = tmp / f"s{N}-{scale:g}.toml"
     out = Path(tempfile.mkdtemp(prefix=f"run{N}-{scale:g}-", dir=tmp))  # its own folder each run
     sc.write_text(text)
     launch = time.time()
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(sc), "--scale", str(scale),
-                            "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            "--out", str(out),
+                            *(["--rt-priority", str(rt_priority)] if rt_priority else [])],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                            text=True, cwd=REPO)
     log = out / "log.txt"
     t0 = None
@@ -101,7 +105,7 @@ def real_run(text: str, N: int, scale: float, T: float, tmp: Path) -> dict:
     return r
 
 
-def floor_run(N: int, scale: float, T: float) -> dict:
+def floor_run(N: int, scale: float, T: float, rt_priority: int = 0) -> dict:
     port = free_port()
     router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", f"tcp/127.0.0.1:{port}"],
                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
@@ -111,7 +115,8 @@ def floor_run(N: int, scale: float, T: float) -> dict:
         t0 = time.time() + 2.0 + 0.05 * N   # every floor process is open by then
         procs = [subprocess.Popen([sys.executable, str(REPO / "bench" / "floor.py"), "--id", str(i),
                                    "--n", str(N), "--endpoint", f"tcp/127.0.0.1:{port}", "--t0", str(t0),
-                                   "--steps", str(steps), "--period", str(H / scale)],
+                                   "--steps", str(steps), "--period", str(H / scale),
+                                   "--rt-priority", str(rt_priority)],
                                   stdout=subprocess.PIPE, text=True) for i in range(1, N + 1)]
         a, b = window(t0, wall)
         wait_until(a)
@@ -127,10 +132,11 @@ def floor_run(N: int, scale: float, T: float) -> dict:
             "overruns": sum(r["overruns"] for r in results)}
 
 
-def clean_scale(text: str, N: int, scales: list[float], T: float, tmp: Path) -> float | None:
+def clean_scale(text: str, N: int, scales: list[float], T: float, tmp: Path,
+                rt_priority: int = 0) -> float | None:
     best = None
     for scale in scales:
-        r = real_run(text, N, scale, T, tmp)
+        r = real_run(text, N, scale, T, tmp, rt_priority)
         if "error" in r or r.get("overruns", 1) or r.get("late", 1):
             break
         best = scale
@@ -167,6 +173,8 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--clean", default="", help="scales to try for the largest clean one, e.g. 0.5,1,2,4")
     ap.add_argument("--repeat", type=int, default=1, help="pairs (run, floor) per N; median row after")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
+                    help="the agents' real-time phase and the floor processes under SCHED_FIFO at P")
     a = ap.parse_args()
     head = (f"{'N':>4} {'start s':>8} {'agent us':>9} {'sup us':>7} {'floor us':>9} {'ratio':>6} "
             f"{'overruns':>9} {'per 1000':>9} {'late':>5} {'lag ms':>7} {'=ref':>5} {'lost':>5} "
@@ -177,21 +185,24 @@ def main() -> None:
             text = paper(a.T) if N == 6 else random_scenario(N, a.T)
             pairs = []
             for _ in range(a.repeat):
-                r = real_run(text, N, a.scale, a.T, Path(tmp))
-                f = floor_run(N, a.scale, a.T)
+                r = real_run(text, N, a.scale, a.T, Path(tmp), a.rt_priority)
+                f = floor_run(N, a.scale, a.T, a.rt_priority)
                 if "error" in r or "overruns" not in r:
                     rows.append(f"{N:>4} run failed: {r.get('error', r)}")
                 else:
                     pairs.append(figures(r, f))
                     rows.append(row(str(N), pairs[-1], "-"))
                 print(rows[-1], file=sys.stderr, flush=True)
-            best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], a.T, Path(tmp)) \
+            best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], a.T, Path(tmp),
+                               a.rt_priority) \
                 if a.clean else None
             if pairs and (a.repeat > 1 or a.clean):
                 rows.append(row(f"{N} median" if a.repeat > 1 else str(N), median_of(pairs),
                                 best if best is not None else "-"))
                 print(rows[-1], file=sys.stderr, flush=True)
-    print(f"scale {a.scale:g}, T = {a.T:g} s, h = {H}; CPU per agent-step in us "
+    print(f"scale {a.scale:g}, T = {a.T:g} s, h = {H}"
+          + (f", agents and floor under SCHED_FIFO {a.rt_priority}" if a.rt_priority else "")
+          + "; CPU per agent-step in us "
           "(agent: the agent processes; sup: supervisor with its embedded router; floor: floor "
           "processes plus their router; ratio: (agent + sup) / floor)")
     print(head)

@@ -21,8 +21,11 @@ from protocol.stepmaths import step_maths
 DEFAULT_HISTORY = 1024
 # disturbance samples drawn at once: the same stream as one draw per step, fewer calls
 NOISE_BATCH = 256
+# quiet steps planned at once (AgentCore._plan); a record applied drops the rest of a plan
+PLAN_STEPS = 8
 # rebuilt from the scenario on restore, not checkpointed
-_REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others")
+_REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others",
+            "plan")  # the plan: planned again from the state
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,6 +119,7 @@ class AgentCore:
         self.recv_seq: dict[int, int] = {}
         self.pending: list[Record] = []
         self.counters = Counters()
+        self.plan: list = []  # the next quiet steps (_plan), last first
         self.error_norm = 0.0
         self.threshold = model.threshold(0)
 
@@ -172,7 +176,7 @@ class AgentCore:
             quiet = self._quiet()
             if quiet is not None:
                 return quiet or None
-        rec = self.advance()
+        rec = self.advance()  # drops the plan: a record applied changes every planned step
         self.control()
         return rec
 
@@ -182,36 +186,57 @@ class AgentCore:
         return AgentCore.restore(self.model, self.id, copy.deepcopy(self.state()))
 
     def _quiet(self):
-        """The quiet step inline, or None (nothing changed) when a track leaves its block.
+        """The quiet step from the plan, or None (nothing changed) when a track leaves its block.
 
         Returns False for a quiet step done, or the event's record (control done too). The
         step of :meth:`advance` and :meth:`control` with no record due (and not the periodic
-        rule), the same arithmetic (the maths object's), without the lookups and checks that
-        only a record or a block's end needs: on a cold cache every distinct piece of code a
-        step touches costs microseconds (protocol/stepmaths.py).
+        rule), the same arithmetic (the maths object's, in :meth:`_plan`) without the lookups
+        and checks that only a record or a block's end needs.
         """
-        s = self.s + 1
-        own, recv = self.own, self.recv
-        if s > own.end:
-            return None
-        for j in self.weights:
-            if s > recv[j].end:
+        plan = self.plan
+        if not plan:
+            plan = self.plan = self._plan()
+            if not plan:
                 return None
-        m = self.maths
-        z = self._draw() if self.sigma > 0 else None
-        self.x = x = m.plant(self.x, self.u, z, self.noise_scale)
-        self.s = s
-        self.hist_x[s % self.H] = x
-        xhat = own.ahead[s - own.base - 1]
-        self.error_norm = err = m.error(xhat, x)
-        self.threshold = thr = self.model.threshold(s)
-        rec = False
-        if err >= thr:
-            rec = self.fresh_record()
-            xhat = self.own.at(self.net, s)
-        self.u = m.control(self.degree, xhat, [(a, recv[j].ahead[s - recv[j].base - 1])
-                                               for j, a in self.weights.items()])
+        self.x, self.error_norm, self.threshold, u = plan.pop()
+        self.s = s = self.s + 1
+        self.hist_x[s % self.H] = self.x
+        if u is not None:
+            self.u = u
+            return False
+        rec = self.fresh_record()
+        own, recv = self.own.at(self.net, s), self.recv
+        self.u = self.maths.control(self.degree, own, [(a, recv[j].ahead[s - recv[j].base - 1])
+                                                       for j, a in self.weights.items()])
         return rec
+
+    def _plan(self) -> list:
+        """The next quiet steps, last first: ``(x, ||e||, threshold, u)`` each.
+
+        Up to :data:`PLAN_STEPS` (one with a disturbance, whose draws must follow the steps
+        taken), never past a track's block, and ending at an event (its ``u`` None: it comes
+        from the new record). Valid while no record is applied: :meth:`step` drops it then.
+        Planned at once, the arithmetic runs hot: in a step of its own it was most of the
+        step's CPU, every piece of it cold after the sleep (README, performance).
+        """
+        s, own, recv, m = self.s, self.own, self.recv, self.maths
+        last = min(own.end, s + (1 if self.sigma > 0 else PLAN_STEPS))
+        tracks = [(a, recv[j]) for j, a in self.weights.items()]
+        for _, tr in tracks:
+            last = min(last, tr.end)
+        x, u, plan = self.x, self.u, []
+        threshold, degree, scale = self.model.threshold, self.degree, self.noise_scale
+        for t in range(s + 1, last + 1):
+            x = m.plant(x, u, self._draw() if self.sigma > 0 else None, scale)
+            xhat = own.ahead[t - own.base - 1]
+            err, thr = m.error(xhat, x), threshold(t)
+            if err >= thr:
+                plan.append((x, err, thr, None))
+                break
+            u = m.control(degree, xhat, [(a, tr.ahead[t - tr.base - 1]) for a, tr in tracks])
+            plan.append((x, err, thr, u))
+        plan.reverse()
+        return plan
 
     def control(self) -> None:
         """Phase 5: with ``delay = 0`` first apply this boundary's records, then ``u_i``."""
@@ -258,6 +283,7 @@ class AgentCore:
 
     def fresh_record(self) -> Record:
         """An event now (the trigger fired, or a restarted agent announces itself)."""
+        self.plan = []
         self.counters.events += 1
         self.counters.event_steps.append(self.s)
         if self.model.rebase:
@@ -270,6 +296,7 @@ class AgentCore:
         self.threshold = self.model.threshold(self.s)
 
     def _plant_and_predictors(self) -> None:
+        self.plan = []  # advance() and coast(): the planned steps assumed neither
         z = self._draw() if self.sigma > 0 else None
         self.x = x = self.maths.plant(self.x, self.u, z, self.noise_scale)
         self.s += 1
@@ -311,6 +338,7 @@ class AgentCore:
         self._replay(self.s)
 
     def _control(self) -> None:
+        self.plan = []
         net, s, recv = self.net, self.s, self.recv
         self.u = self.maths.control(self.degree, self.own.at(net, s),
                                     [(a, recv[j].at(net, s)) for j, a in self.weights.items()])

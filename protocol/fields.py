@@ -34,18 +34,15 @@ class Limits(Protocol):
     now: Callable[[], float] | None
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+# msgpack decodes to exactly these types: ``type(v) is int`` also keeps booleans out, in one
+# test instead of two isinstance calls (every field of every message passes here)
+_REALS = (float, int)
 
 
 def integer(lo: int = 0, hi: int | Bound | None = COUNT_MAX) -> Check:
     """An integer in ``lo..hi`` (``hi`` may depend on the limits, e.g. the step count)."""
     def check(value: Any, lim: Limits, name: str) -> int:
-        if not _is_int(value):
+        if type(value) is not int:
             raise RejectError("field_type", f"{name}: expected an integer, found {type(value).__name__}")
         top = hi(lim) if callable(hi) else hi
         if value < lo or (top is not None and value > top):
@@ -57,7 +54,7 @@ def integer(lo: int = 0, hi: int | Bound | None = COUNT_MAX) -> Check:
 def real(lo: float | None = None, positive: bool = False) -> Check:
     """A finite number (int or float on the wire, float in the message)."""
     def check(value: Any, lim: Limits, name: str) -> float:
-        if not _is_real(value):
+        if type(value) not in _REALS:
             raise RejectError("field_type", f"{name}: expected a number, found {type(value).__name__}")
         value = float(value)
         if not math.isfinite(value):
@@ -111,7 +108,17 @@ def optional(inner: Check) -> Check:
 
 def sequence(item: Check, size: Bound | None = None, max_size: Bound | None = None) -> Check:
     """A list whose every item passes ``item``: exactly ``size`` long, or at most ``max_size``."""
+    shaped = _shape(size, max_size)
+
     def check(value: Any, lim: Limits, name: str) -> list:
+        shaped(value, lim, name)
+        return [item(v, lim, f"{name}[{k}]") for k, v in enumerate(value)]
+    return check
+
+
+def _shape(size: Bound | None, max_size: Bound | None) -> Callable[[Any, Limits, str], None]:
+    """A list exactly ``size`` long, or at most ``max_size``."""
+    def check(value: Any, lim: Limits, name: str) -> None:
         if not isinstance(value, list):
             raise RejectError("field_type", f"{name}: expected a list, found {type(value).__name__}")
         want = size(lim) if size else None
@@ -119,13 +126,25 @@ def sequence(item: Check, size: Bound | None = None, max_size: Bound | None = No
         if (want is not None and len(value) != want) or (top is not None and len(value) > top):
             expected = f"length {want}" if want is not None else f"at most {top} items"
             raise RejectError("shape", f"{name}: expected {expected}, found {len(value)}")
-        return [item(v, lim, f"{name}[{k}]") for k, v in enumerate(value)]
     return check
 
 
 def vector(size: Bound | None = None, max_size: Bound | None = None, lo: float | None = None) -> Check:
-    """Finite numbers; a wrong length is ``shape``, a wrong item type ``field_type``."""
-    return sequence(real(lo), size, max_size)
+    """Finite numbers; a wrong length is ``shape``, a wrong item type ``field_type``.
+
+    The whole list is tested at once (a record's theta is N n numbers, a summary's x (S + 1) n)
+    and item by item only to name the first bad one, with :func:`sequence`'s very message.
+    """
+    shaped, one_by_one = _shape(size, max_size), sequence(real(lo), size, max_size)
+
+    def check(value: Any, lim: Limits, name: str) -> list:
+        shaped(value, lim, name)
+        if all(type(v) in _REALS for v in value):
+            out = [float(v) for v in value]
+            if all(map(math.isfinite, out)) and (lo is None or not out or min(out) >= lo):
+                return out
+        return one_by_one(value, lim, name)  # raises, naming the item
+    return check
 
 
 def row(*items: Check) -> Check:
@@ -164,7 +183,7 @@ def exact(value: Any, spec: dict[str, Check], lim: Limits, name: str) -> dict:
     """Check a map against ``spec``: exactly its keys, every value passing its check."""
     if not isinstance(value, dict):
         raise RejectError("field_type", f"{name}: expected a map, found {type(value).__name__}")
-    if set(value) != set(spec):
+    if value.keys() != spec.keys():
         raise RejectError("fields", f"{name}: expected keys {sorted(spec)}, found "
                           f"{sorted(map(str, value))[:12]}")
     return {k: check(value[k], lim, f"{name}.{k}") for k, check in spec.items()}

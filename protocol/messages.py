@@ -215,6 +215,9 @@ class Inbox:
 
     def __init__(self, expect: Expect) -> None:
         self.expect = expect
+        # the expectation with each key's agent, made once (a dataclasses.replace a message
+        # was a third of the supervisor's decoding of telemetry)
+        self._keyed: dict[int | None, Expect] = {}
         self.last_seq: dict[int, int] = {}
         self.missing: dict[int, set[int]] = {}
         self.gaps = 0
@@ -234,7 +237,7 @@ class Inbox:
         duplicate, not an error; any other old one is rejected.
         """
         try:
-            msg = decode(payload, _with_key(self.expect, key_agent), Event)
+            msg = decode(payload, self._with_key(key_agent), Event)
         except RejectError as exc:
             self.count(exc.reason)
             return None
@@ -292,7 +295,7 @@ class Inbox:
     def other(self, key_agent: int | None, payload: bytes, want: type) -> Any:
         """Any other message type, or None (rejected and counted)."""
         try:
-            return decode(payload, _with_key(self.expect, key_agent), want)
+            return decode(payload, self._with_key(key_agent), want)
         except RejectError as exc:
             self.count(exc.reason)
             return None
@@ -301,5 +304,8 @@ class Inbox:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
 
-def _with_key(ex: Expect, key_agent: int | None) -> Expect:
-    return dataclasses.replace(ex, key_agent=key_agent)
+    def _with_key(self, key_agent: int | None) -> Expect:
+        ex = self._keyed.get(key_agent)
+        if ex is None:
+            ex = self._keyed[key_agent] = dataclasses.replace(self.expect, key_agent=key_agent)
+        return ex

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
+from protocol import sched
 from protocol.errors import ScenarioError
 from protocol.flags import integer, number, run_id
 from protocol.netconfig import SUPERVISOR_USER, tls
@@ -67,6 +68,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--join-timeout", type=number(above=0), metavar="SECONDS",
                    help="give up when the agents have not all joined and become ready this long "
                    "(default 60, or 1 s per agent beyond 60 agents)")
+    p.add_argument("--rt-priority", type=integer(1), metavar="P",
+                   help="the agents' real-time phase under SCHED_FIFO at priority P (1-99; root "
+                        "or CAP_SYS_NICE): no deadline waits behind an ordinary thread")
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of an unexpected error (always in log.txt)")
     p.add_argument("--clock-tolerance", type=number(minimum=0), metavar="SECONDS",
@@ -96,6 +100,11 @@ def main(args: argparse.Namespace) -> int:
     if sc.run.delay < 1:
         raise ScenarioError("run.delay", "an integer >= 1 for a network run (no network delivers "
                             "within the step that sent)", str(sc.run.delay))
+    if args.rt_priority is not None:
+        if args.external:
+            raise ValueError("--rt-priority: only for the agents this supervisor starts; give "
+                             "'etcnet agent ... --rt-priority P' to an external agent")
+        sched.check(args.rt_priority)  # before anything launches: every agent would refuse it
     if args.restart and args.external:
         raise ValueError("--restart: the supervisor restarts only the agents it starts; restart an "
                          "external agent by hand with 'etcnet agent ... --checkpoint DIR --restore'")
@@ -122,7 +131,8 @@ def main(args: argparse.Namespace) -> int:
                       endpoint=endpoint, run_id=run_id, clock_tolerance=args.clock_tolerance,
                       secrets=creds, supervisor_grace=args.supervisor_grace,
                       client=mode == "client", restart=args.restart, launcher=args.launcher,
-                      join_timeout=args.join_timeout or max(60.0, float(sc.N)))
+                      join_timeout=args.join_timeout or max(60.0, float(sc.N)),
+                      agent_flags=("--rt-priority", str(args.rt_priority)) if args.rt_priority else ())
     quiet_logs()
     with open_session(conf, args.connect, lambda line: print(f"etcnet run: {line}", flush=True)) as session:
         if args.connect:

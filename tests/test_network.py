@@ -38,6 +38,22 @@ def test_network_run_equals_reference_and_leaves_no_process(tmp_path, scenario):
         assert (out / name).exists(), name
 
 
+def test_rt_priority_run_equals_reference(tmp_path):
+    # etcnet run --rt-priority: every agent's real-time phase under SCHED_FIFO, same results
+    out, s = _run(tmp_path, "paper.toml", "--rt-priority", "5")
+    assert_equal_to_reference(s)
+    assert s["agents_lost"] == []
+    for i in range(1, 7):
+        log = (out / "agents" / f"agent-{i}.log").read_text()
+        assert "real-time phase under SCHED_FIFO at priority 5" in log, log
+
+
+def test_rt_priority_is_refused_for_external_agents(tmp_path):
+    res = etcnet("run", "--external", "--rt-priority", "5", "--out", str(tmp_path / "run"), timeout=60)
+    assert res.returncode == 2
+    assert "--rt-priority: only for the agents this supervisor starts" in res.stderr, res.stderr
+
+
 def test_predictor_zoh_network_equals_reference(tmp_path):
     out, s = _run(tmp_path, "paper.toml", "--rule", "predictor-zoh")
     assert_equal_to_reference(s)
