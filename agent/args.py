@@ -46,6 +46,9 @@ def parser() -> OneLineParser:
                    help="stop when this process (the supervisor that launched us) is gone; "
                         "under its fork server, the server")
     p.add_argument("--credentials", metavar="FILE", help="'user:password' file of a secure router")
+    p.add_argument("--every-step", action="store_true",
+                   help="wake at every boundary, even one with nothing to do (a plant read every "
+                        "step); by default such boundaries are taken late, together")
     p.add_argument("--rt-priority", type=integer(1), default=0, metavar="P",
                    help="run the real-time phase under SCHED_FIFO at priority P (1-99; root or "
                         "CAP_SYS_NICE)")
@@ -72,5 +75,6 @@ def options(argv: list[str], loader: Loader = load) -> tuple[argparse.Namespace,
             p.error(f"{flag}: expected --checkpoint DIR too")
     restore = a.restore or (a.resume and checkpoint.resumable(Path(a.checkpoint), a.id, a.run, sc.run.T))
     opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
-                        a.supervisor_grace, a.checkpoint, restore, tuple(a.connect), a.rt_priority)
+                        a.supervisor_grace, a.checkpoint, restore, tuple(a.connect), a.rt_priority,
+                        not a.every_step)
     return a, sc, opts

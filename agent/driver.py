@@ -7,7 +7,10 @@ boundary and then takes everything that arrived meanwhile: a record is applied a
 boundary anyway (its arrival is stamped by the transport's handler), and a timed wait on a
 lock or a queue costs 15-20 us of CPU more per wake-up than ``time.sleep`` here (README,
 performance). A sleep lasts at most :data:`MAX_SLEEP_S`, so that a stop (message or signal)
-is read within it whatever the step length. The heap is collected and frozen once the agent
+is read within it whatever the step length. When the next boundaries have nothing to do (the
+core knows them ahead and nothing is due: :meth:`AgentRuntime.next_wake`), it waits on the
+queue instead, up to the first that has: a wake-up is most of a step's CPU here, and
+everything that arrives still wakes it at once. The heap is collected and frozen once the agent
 is ready (before its start), and the collector is off while the runtime runs its steps
 (nothing in the loop makes reference cycles: a collector pause would only cost deadlines).
 """
@@ -15,6 +18,7 @@ is ready (before its start), and the collector is off while the runtime runs its
 from __future__ import annotations
 
 import gc
+import queue
 import time
 
 from agent.inbound import Inbound
@@ -23,6 +27,8 @@ from agent.runtime import AgentRuntime
 from protocol import sched
 
 MAX_SLEEP_S = 0.05
+# a wait on the queue is woken by whatever arrives; the bound is only a guard
+MAX_WAIT_S = 1.0
 
 
 def drive(rt: AgentRuntime, inbound: Inbound, rt_priority: int = 0) -> None:
@@ -73,12 +79,28 @@ def _realtime(rt: AgentRuntime, inbound: Inbound, rt_priority: int) -> None:
 
 
 def _running(rt: AgentRuntime, inbound: Inbound) -> None:
-    """Boundaries: sleep to the next deadline, take what arrived, act on the time."""
-    monotonic, q, take = rt.clk.monotonic, inbound.q, rt.take
+    """Boundaries: sleep to the next deadline, take what arrived, act on the time.
+
+    When the coming boundaries have nothing to do (:meth:`AgentRuntime.next_wake`), wait on
+    the queue for the first that has instead: an arrival wakes it at once, and the boundaries
+    let pass are taken first (``catch_up``), each exactly as at its deadline.
+    """
+    monotonic, q, take, catch_up = rt.clk.monotonic, inbound.q, rt.take, rt.catch_up
     while rt.phase is Phase.RUNNING:
-        left = rt.next_deadline() - monotonic()
-        if left > 0:
+        due, wake = rt.next_deadline(), rt.next_wake()
+        left = wake - monotonic()
+        if left > 0 and wake > due:
+            try:  # a stop (message or signal: its handler puts on the queue) wakes it at once
+                item = q.get(timeout=left if left < MAX_WAIT_S else MAX_WAIT_S)
+            except queue.Empty:
+                pass
+            else:
+                catch_up(item.at)
+                take(item)
+        elif left > 0:
             time.sleep(left if left < MAX_SLEEP_S else MAX_SLEEP_S)
         while not q.empty():
-            take(q.get_nowait())
+            item = q.get_nowait()
+            catch_up(item.at)
+            take(item)
         rt.on_time(monotonic())

@@ -115,8 +115,11 @@ class MemoryNet:
 
     def __init__(self, scenario: Scenario, run: str, agents: list[int] | None = None,
                  clock: FakeClock | None = None, say: Callable[[str], None] | None = None,
-                 **opts: Any) -> None:
+                 wake: bool = False, **opts: Any) -> None:
         self.sc, self.run_id, self.opts = scenario, run, opts
+        # wake: each runtime woken as agent/driver.py does, at next_wake (boundaries with
+        # nothing to do let pass, caught up before an item is taken); else at every deadline
+        self.wake = wake
         self.clock = clock or FakeClock()
         self.say = say or (lambda line: None)
         self.inbound: dict[int, MemoryInbound] = {}
@@ -195,12 +198,16 @@ class MemoryNet:
         for i in sorted(self.runtimes):
             rt, q = self.runtimes[i], self.inbound[i]
             while q.items:
-                rt.take(q.items.popleft())
+                item = q.items.popleft()
+                if self.wake:
+                    rt.catch_up(item.at)
+                rt.take(item)
                 took = True
         return took
 
     def _advance(self) -> None:
-        due = [(rt.next_deadline(), i) for i, rt in self.runtimes.items()]
+        due = [(rt.next_wake() if self.wake else rt.next_deadline(), i)
+               for i, rt in self.runtimes.items()]
         due = [(t, i) for t, i in due if t is not None]
         if self.later:
             due.append((self.later[0][0], 0))

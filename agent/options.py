@@ -25,3 +25,4 @@ class AgentOptions:
     restore: bool = False
     connect: tuple[str, ...] = ()
     rt_priority: int = 0  # SCHED_FIFO priority of the real-time phase (protocol/sched.py); 0: off
+    coalesce: bool = True  # boundaries with nothing to do taken late, together (runtime.next_wake)

@@ -118,6 +118,8 @@ class AgentRuntime:
         self.telemetry_every = opts.telemetry_every
         self.telemetry_lag = 0
         self.preroll = 0  # boundaries still to rehearse on ``twin`` before the first
+        self.wake_step = 0  # the boundary the driver waits for (next_wake); those before: late
+        self.let_pass = 0  # boundaries taken after their deadline, having nothing to do
         self.twin: AgentCore | None = None
         self.ignored_controls = 0
         self.relays: list = []
@@ -142,6 +144,55 @@ class AgentRuntime:
         if gone is None or self.due is None:
             return self.due if gone is None else gone
         return min(gone, self.due)
+
+    def next_wake(self) -> float | None:
+        """Monotonic time the driver may wait to when nothing arrives: :meth:`next_deadline`,
+        or a later boundary's when the ones before it have nothing to do.
+
+        A boundary with nothing to do is a quiet step the core knows ahead (no record waits,
+        no own event, no telemetry sample, checkpoint or the last step): the driver takes it
+        late, with the next one that has something to do, or when an item arrives, first
+        (:meth:`catch_up`). Its results are the same; only its deadline is gone (such a
+        boundary is never an overrun). A waiting agent costs nothing, and at 100 agents the
+        per-step wake-up was most of a step's CPU (README, performance).
+        """
+        due = self.next_deadline()
+        w = self._wake_step()
+        self.wake_step = w
+        if due is None or w <= self.core.s + 1:
+            return due
+        wake = self.due + (w - self.core.s - 1) * self.clock.step_wall
+        return wake if self.gone is None else min(wake, self.gone)
+
+    def _wake_step(self) -> int:
+        """The next boundary with something to do (see :meth:`next_wake`)."""
+        s = self.core.s
+        if (not self.opts.coalesce or self.phase is not Phase.RUNNING or self.preroll
+                or self.inbox.missing):
+            return s + 1
+        known, event = self.core.quiet_ahead()
+        # up at the boundary before an own event: the ones let pass are caught up there, and
+        # the record goes out at its own deadline, not after a catch-up
+        w = max(s + known - 1, s + 1) if event else s + known + 1
+        every, lag = self.telemetry_every, self.telemetry_lag
+        # the last boundary has nothing of its own to do: the summary waits for the one after
+        sample = max(every, ((s - lag) // every + 1) * every) + lag  # step 0 has no sample
+        w = min(w, sample, self.S + 1)
+        if self.ckpt is not None:
+            w = min(w, (s // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY)
+        return max(w, s + 1)
+
+    def catch_up(self, at: float = 0.0) -> None:
+        """Before an item that arrived at wall time ``at`` (0: now) is taken, the boundaries
+        the driver let pass (:meth:`next_wake`) whose deadline came before it: taken when they
+        were due, they would not have seen it either."""
+        if self.phase is not Phase.RUNNING:
+            return
+        mono = self.clk.monotonic()
+        until = mono - (self.clk.time() - at) if at else mono
+        while (self.phase is Phase.RUNNING and not self.preroll and self.core.s + 1 < self.wake_step
+               and self.due <= until):
+            self._step()
 
     def on_time(self, now: float) -> None:
         """Time is ``now`` (monotonic): act on every deadline that has come."""
@@ -251,6 +302,9 @@ class AgentRuntime:
         fresh = self.core.s == 0  # a restored agent resumes at once, nothing to rehearse
         self.preroll = PREROLL_STEPS if fresh else 0
         self.twin = self.core.twin() if fresh else None
+        # the first boundaries planned now, with the start's lead, not at the first wake-up:
+        # all N agents planning there made the first steps the overrun steps
+        self.core.quiet_ahead()
         self._next_boundary()
 
     def _next_boundary(self, mono: float | None = None, wall: float | None = None) -> None:
@@ -270,7 +324,10 @@ class AgentRuntime:
         if self.preroll:
             self._rehearse(mono, wall)
             return
-        self.clock.mark(core.s + 1, wall - self.offset)  # lag behind its own phase
+        if core.s + 1 >= self.wake_step:
+            self.clock.mark(core.s + 1, wall - self.offset)  # lag behind its own phase
+        else:
+            self.let_pass += 1  # a boundary let pass has no deadline (next_wake)
         if self.inbox.missing:
             self._refetch()
         rec = core.step()

@@ -21,8 +21,10 @@ from protocol.stepmaths import step_maths
 DEFAULT_HISTORY = 1024
 # disturbance samples drawn at once: the same stream as one draw per step, fewer calls
 NOISE_BATCH = 256
-# quiet steps planned at once (AgentCore._plan); a record applied drops the rest of a plan
-PLAN_STEPS = 8
+# quiet steps planned at once (AgentCore._plan), more than a telemetry period at scale 1 (20
+# steps): the runtime lets pass the boundaries it knows (agent/runtime.py next_wake); a record
+# applied drops the rest of a plan
+PLAN_STEPS = 32
 # rebuilt from the scenario on restore, not checkpointed
 _REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others",
             "plan")  # the plan: planned again from the state
@@ -120,6 +122,7 @@ class AgentCore:
         self.pending: list[Record] = []
         self.counters = Counters()
         self.plan: list = []  # the next quiet steps (_plan), last first
+        self.plan_phase = self.k * PLAN_STEPS // model.N
         self.error_norm = 0.0
         self.threshold = model.threshold(0)
 
@@ -186,21 +189,24 @@ class AgentCore:
         return AgentCore.restore(self.model, self.id, copy.deepcopy(self.state()))
 
     def _quiet(self):
-        """The quiet step from the plan, or None (nothing changed) when a track leaves its block.
+        """The quiet step from the plan, or None (nothing changed) when none can be made.
 
         Returns False for a quiet step done, or the event's record (control done too). The
         step of :meth:`advance` and :meth:`control` with no record due (and not the periodic
         rule), the same arithmetic (the maths object's, in :meth:`_plan`) without the lookups
-        and checks that only a record or a block's end needs.
+        and checks that only a record needs.
         """
         plan = self.plan
         if not plan:
             plan = self.plan = self._plan()
             if not plan:
                 return None
-        self.x, self.error_norm, self.threshold, u = plan.pop()
+        self.x, self.error_norm, self.threshold, u, moved = plan.pop()
         self.s = s = self.s + 1
         self.hist_x[s % self.H] = self.x
+        if moved is not None:  # a track entered its next block at this step
+            self.own = moved[0]
+            self.recv.update(moved[1])
         if u is not None:
             self.u = u
             return False
@@ -210,31 +216,53 @@ class AgentCore:
                                                        for j, a in self.weights.items()])
         return rec
 
+    def quiet_ahead(self) -> tuple[int, bool]:
+        """``(L, event)``: the next L boundaries are known now, if no record comes (planned
+        now if need be), the L-th an event if ``event``; ``(0, False)`` when nothing is.
+
+        Nothing is planned ahead with a disturbance (its draws must follow the steps taken)
+        or while a record waits: the runtime then takes every boundary at its deadline.
+        """
+        if not self.maths.floats or self.pending or self.sigma > 0:
+            return 0, False
+        if not self.plan:
+            self.plan = self._plan()
+        return len(self.plan), bool(self.plan) and self.plan[0][3] is None
+
     def _plan(self) -> list:
-        """The next quiet steps, last first: ``(x, ||e||, threshold, u)`` each.
+        """The next quiet steps, last first: ``(x, ||e||, threshold, u, moved)`` each.
 
         Up to :data:`PLAN_STEPS` (one with a disturbance, whose draws must follow the steps
-        taken), never past a track's block, and ending at an event (its ``u`` None: it comes
-        from the new record). Valid while no record is applied: :meth:`step` drops it then.
-        Planned at once, the arithmetic runs hot: in a step of its own it was most of the
-        step's CPU, every piece of it cold after the sleep (README, performance).
+        taken), ending at an event (its ``u`` None: it comes from the new record). A track
+        that leaves its block moves to the next one in the plan only (``moved``: the own
+        track and the received ones of that step, installed when the step is taken), so a
+        plan dropped by a record leaves the core as it was. Valid while no record is applied:
+        :meth:`step` drops it then. Planned at once, the arithmetic runs hot.
         """
-        s, own, recv, m = self.s, self.own, self.recv, self.maths
-        last = min(own.end, s + (1 if self.sigma > 0 else PLAN_STEPS))
-        tracks = [(a, recv[j]) for j, a in self.weights.items()]
-        for _, tr in tracks:
-            last = min(last, tr.end)
+        s, own, net, m = self.s, self.own, self.net, self.maths
+        if own.ahead is None:
+            return []  # a state-only record is iterated step by step (Track.at)
+        tracks = {j: self.recv[j] for j in self.weights}
         x, u, plan = self.x, self.u, []
         threshold, degree, scale = self.model.threshold, self.degree, self.noise_scale
-        for t in range(s + 1, last + 1):
+        # plans end on a grid of PLAN_STEPS with a phase per agent: planned (and let pass)
+        # at the same steps, N agents woke together to plan, a burst every PLAN_STEPS steps
+        length = 1 if self.sigma > 0 else (self.plan_phase - s - 1) % PLAN_STEPS + 1
+        for t in range(s + 1, s + 1 + length):
+            moved = None
+            if t > own.end or any(t > tr.end for tr in tracks.values()):
+                own = own.following(net) if t > own.end else own
+                tracks = {j: tr.following(net) if t > tr.end else tr for j, tr in tracks.items()}
+                moved = (own, tracks)
             x = m.plant(x, u, self._draw() if self.sigma > 0 else None, scale)
             xhat = own.ahead[t - own.base - 1]
             err, thr = m.error(xhat, x), threshold(t)
             if err >= thr:
-                plan.append((x, err, thr, None))
+                plan.append((x, err, thr, None, moved))
                 break
-            u = m.control(degree, xhat, [(a, tr.ahead[t - tr.base - 1]) for a, tr in tracks])
-            plan.append((x, err, thr, u))
+            u = m.control(degree, xhat, [(a, tracks[j].ahead[t - tracks[j].base - 1])
+                                         for j, a in self.weights.items()])
+            plan.append((x, err, thr, u, moved))
         plan.reverse()
         return plan
 

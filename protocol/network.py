@@ -18,7 +18,7 @@ lists of floats (protocol/stepmaths.py says why).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import expm
@@ -177,6 +177,13 @@ class Track:
             return cls(j, step, step, X, None)
         end = step + (phase - step - 1) % net.K + 1
         return cls(j, step, end, X, net.ahead(j, X))
+
+    def following(self, net: NetworkMap) -> "Track":
+        """The track :meth:`at` moves this one to at step ``end + 1`` (the next block), as a
+        new track: this one is left as it is (a plan that may be dropped reads ahead)."""
+        nxt = replace(self)
+        nxt.at(net, self.end + 1)
+        return nxt
 
     def at(self, net: NetworkMap, s: int) -> "np.ndarray | list":
         """``xhat_j`` at step ``s >= base`` (a list of floats for a small n)."""

@@ -68,6 +68,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--join-timeout", type=number(above=0), metavar="SECONDS",
                    help="give up when the agents have not all joined and become ready this long "
                    "(default 60, or 1 s per agent beyond 60 agents)")
+    p.add_argument("--every-step", action="store_true",
+                   help="agents wake at every boundary, even one with nothing to do")
     p.add_argument("--rt-priority", type=integer(1), metavar="P",
                    help="the agents' real-time phase under SCHED_FIFO at priority P (1-99; root "
                         "or CAP_SYS_NICE): no deadline waits behind an ordinary thread")
@@ -132,7 +134,8 @@ def main(args: argparse.Namespace) -> int:
                       secrets=creds, supervisor_grace=args.supervisor_grace,
                       client=mode == "client", restart=args.restart, launcher=args.launcher,
                       join_timeout=args.join_timeout or max(60.0, float(sc.N)),
-                      agent_flags=("--rt-priority", str(args.rt_priority)) if args.rt_priority else ())
+                      agent_flags=(*(("--rt-priority", str(args.rt_priority)) if args.rt_priority else ()),
+                                   *(("--every-step",) if args.every_step else ())))
     quiet_logs()
     with open_session(conf, args.connect, lambda line: print(f"etcnet run: {line}", flush=True)) as session:
         if args.connect:

@@ -109,6 +109,34 @@ def test_a_late_record_is_corrected_exactly(paper, rule, T):
     assert sum(s.late for s in _summaries(net).values()) > 0
 
 
+@pytest.mark.parametrize("rule,steps_late", [("predictor", 0), ("predictor", 2.5),
+                                              ("zero-input", 2.5), ("predictor-rebase", 0)])
+def test_boundaries_let_pass_and_caught_up_change_nothing(paper, rule, steps_late):
+    # woken as agent/driver.py wakes them (next_wake, catch_up before an item): the quiet
+    # boundaries are let pass, and every state, error, event and late record is the same
+    sc = paper.with_rule(rule)
+    net = _net(sc, wake=True)
+    _start(net)
+    net.latency = steps_late * sc.run.h / SCALE
+    net.run()
+    _assert_reference(net, latency=int(steps_late))
+    passed = sum(rt.let_pass for rt in net.runtimes.values())
+    if rule == "zero-input":
+        assert passed == 0  # state-only records are iterated step by step: nothing is known ahead
+    else:
+        assert passed > 0.5 * sc.N * sc.run.steps, passed  # most boundaries had nothing to do
+    if steps_late:
+        assert sum(s.late for s in _summaries(net).values()) > 0
+
+
+def test_every_step_lets_no_boundary_pass(paper):
+    net = _net(paper.replace(run={"T": 2.0}), wake=True, coalesce=False)
+    _start(net)
+    net.run()
+    _assert_reference(net)
+    assert sum(rt.let_pass for rt in net.runtimes.values()) == 0
+
+
 def test_a_stop_mid_run_ends_every_agent_within_the_same_instant(paper):
     net = _net(paper)
     _start(net)

@@ -88,6 +88,11 @@ class Boundaries:
     def next_deadline(self) -> float | None:
         return None if self.phase is Phase.STOPPED else self.clk.t
 
+    next_wake = next_deadline
+
+    def catch_up(self, at: float = 0.0) -> None:
+        pass
+
     def take(self, item) -> None:
         pass
 
