@@ -120,3 +120,22 @@ def test_the_real_time_phase_alone_runs_under_fifo(priority):
     assert rt.seen == [want, want, want, os.SCHED_OTHER]  # the summary's boundary: ordinary
     assert policies() == {os.SCHED_OTHER}
     assert rt.said == ([f"real-time phase under SCHED_FIFO at priority {priority}"] if priority else [])
+
+
+@pytest.mark.parametrize("flags,priority,coalesce", [([], 0, True), (["--rt-priority", "9"], 9, True),
+                                                     (["--every-step"], 0, False)])
+def test_the_agent_flags_reach_its_options(flags, priority, coalesce):
+    from agent.args import options
+
+    _, _, opts = options([str(REPO / "scenarios" / "paper.toml"), "--id", "2", "--run", "r1",
+                          "-e", "tcp/127.0.0.1:7447", *flags])
+    assert (opts.rt_priority, opts.coalesce) == (priority, coalesce)
+
+
+def test_rt_priority_zero_is_refused_by_its_flag():
+    from agent.args import options
+
+    with pytest.raises(SystemExit) as exc:
+        options([str(REPO / "scenarios" / "paper.toml"), "--id", "2", "--run", "r1",
+                 "-e", "tcp/127.0.0.1:7447", "--rt-priority", "0"])
+    assert exc.value.code == 2
