@@ -34,3 +34,5 @@ class Phase(Enum):
 
 # the control kind a phase waits for; any other (but stop) is counted as ignored
 AWAITS = {Phase.HANDSHAKE: "handshake", Phase.READY: "start"}
+# a handshake (of our scenario) again in these phases: send what the handshake sent, again
+HANDSHAKE_AGAIN = (Phase.RELAYING, Phase.INITIAL, Phase.READY)

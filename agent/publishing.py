@@ -34,6 +34,7 @@ class Publisher:
         self.sent = {"events": 0, "event_bytes": 0, "handshake": 0, "handshake_bytes": 0}
         self.sent_log = SentLog()
         self.pub_wall: list[float] = []
+        self.relays: list[bytes] = []  # every relay sent, for a handshake asked again
 
     def record(self, rec: Record) -> None:
         payload = encode(Event.of(self.run, rec))
@@ -46,9 +47,22 @@ class Publisher:
 
     def relay(self, msg: HandshakeMsg) -> None:
         payload = encode(Relay.of(self.run, msg))
+        self.relays.append(payload)
+        self._relay(payload)
+
+    def _relay(self, payload: bytes) -> None:
         self.link.publish("handshake", payload)
         self.sent["handshake"] += 1
         self.sent["handshake_bytes"] += len(payload)
+
+    def handshake_again(self) -> None:
+        """Every relay sent so far and the t = 0 record, once more: a session the router closed
+        during the handshake lost what it sent and what was sent to it meanwhile (receivers
+        keep one message per agent and round, and take a record they hold as a duplicate)."""
+        for payload in self.relays:
+            self._relay(payload)
+        for payload in self.sent_log.since(0)[:1]:
+            self.link.publish("event", payload)
 
     def status(self, body: Ready | Telemetry | Summary) -> None:
         self.link.publish("status", encode(Status(self.run, self.id, body)))

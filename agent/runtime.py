@@ -22,7 +22,7 @@ from agent.clock import SYSTEM, Clock, RealTimeClock
 from agent.inbound import Item
 from agent.logbook import Logbook, summary, telemetry
 from agent.options import CHECKPOINT_EVERY, MATCH_TIMEOUT_S, AgentOptions
-from agent.phase import AWAITS, Phase
+from agent.phase import AWAITS, HANDSHAKE_AGAIN, Phase
 from agent.publishing import Publisher
 from agent.refetch import Refetcher
 from agent.watch import Watch
@@ -402,6 +402,10 @@ class AgentRuntime:
             return
         if msg.kind == "stop":
             self._stop()
+        elif (msg.kind == "handshake" and self.phase in HANDSHAKE_AGAIN
+              and msg.body.hash == self.hash):
+            # the supervisor saw a session come back during the handshake (supervisor/run.py)
+            self.out.handshake_again()
         elif msg.kind != AWAITS.get(self.phase):
             self.ignored_controls += 1  # well formed, but not what this phase waits for
         elif msg.kind == "handshake":

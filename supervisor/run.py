@@ -45,6 +45,9 @@ REFRESH_S = 1.0
 # while the agents run, what arrived is taken in batches at most this often: N agents'
 # telemetry woke the supervisor once a message, and the wake-up was half of its CPU
 BATCH_S = 0.02
+# the handshake sent again at most this often while agents come back during it
+HANDSHAKE_AGAIN_S = 1.0
+GONE_STATES = (State.GONE, State.AWAY, State.LOST)
 
 
 @dataclass(frozen=True)
@@ -112,6 +115,10 @@ class Supervisor:
         # every callback only queues; the main thread blocks on the queue (no polling)
         self.q: queue.SimpleQueue[Item] = queue.SimpleQueue()
         self.router_check = True  # check the router at the next wake
+        # during the handshake: an agent came back (its session was closed: relays lost both
+        # ways), so the handshake goes again, at most every HANDSHAKE_AGAIN_S
+        self.handshaking = self.handshake_again = False
+        self.handshake_again_at = 0.0
         self.link = connect(self.q.put)
         self.restarter = Restarter(self.launcher, self.fleet, self.rec, self._checkpoints(),
                                    self._agent_argv, self._watch) if opts.restart else None
@@ -137,7 +144,9 @@ class Supervisor:
         self._wait(lambda: len(self.fleet.joined()) == self.sc.N, "every agent's liveliness token")
         self.rec.log(f"all {self.sc.N} agents joined; handshake")
         self._control(Handshake(self.hash))
+        self.handshaking = True
         self._wait(self._all_ready, "every agent ready")
+        self.handshaking = False
         self._check_clocks()
         self.p.t0 = time.time() + self.opts.start_lead
         self.rec.log(f"start: t0 = {self.p.t0:.3f}, scale {self.opts.scale:g}")
@@ -241,10 +250,20 @@ class Supervisor:
             if dead:
                 raise NotStarted("agent_died", f"agents {sorted(dead)} (exit codes {dead}; see "
                                  f"{self.opts.out / 'agents'})")
+            if self.handshake_again and time.time() >= self.handshake_again_at:
+                self._handshake_again()
             if time.time() > deadline:
                 raise NotStarted("join_timeout", f"timed out after {self.opts.join_timeout:g} s "
                                  f"waiting for {what} ({self._who()})")
-            self._pump(min(deadline, next_note) if self.opts.external else deadline)
+            wake = min(deadline, next_note) if self.opts.external else deadline
+            self._pump(min(wake, self.handshake_again_at) if self.handshake_again else wake)
+
+    def _handshake_again(self) -> None:
+        """Every agent sends what its handshake sent, once more (agent/publishing.py)."""
+        self.handshake_again = False
+        self.handshake_again_at = time.time() + HANDSHAKE_AGAIN_S
+        self.rec.log("an agent came back during the handshake: handshake sent again")
+        self._control(Handshake(self.hash))
 
     def _who(self) -> str:
         everyone, joined = set(range(1, self.sc.N + 1)), self.fleet.joined()
@@ -351,6 +370,8 @@ class Supervisor:
 
     def _on_live(self, agent: int, put: bool) -> None:
         self.router_check = True  # a DELETE may be the router's outage: judged with it
+        if put and self.handshaking and self.fleet.lives[agent].state in GONE_STATES:
+            self.handshake_again = True
         (self.view.alive.add if put else self.view.alive.discard)(agent)
         self.fleet.live(agent, put)
 

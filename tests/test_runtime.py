@@ -201,6 +201,27 @@ def test_a_start_before_the_handshake_of_a_whole_network_is_not_kept(paper):
     assert all(rt.ignored_controls == 1 and rt.clock is None for rt in net.runtimes.values())
 
 
+def test_relays_lost_in_the_handshake_are_sent_again_when_it_is_asked_again(paper):
+    # a session the router closed during the handshake lost relays both ways (README,
+    # performance: the 200-agent start); the supervisor sends the handshake again, and every
+    # agent sends what its handshake sent: relays and its t = 0 record
+    net = _net(paper)
+    net.cut = {1}  # agent 1's relay of round 0 and its t = 0 record are lost
+    net.control(Handshake(fingerprint(paper)))
+    with pytest.raises(Idle):
+        net.run(net.when(lambda rt: rt.phase is Phase.READY))
+    stuck = sorted(i for i, rt in net.runtimes.items() if rt.phase is not Phase.READY)
+    assert stuck  # agent 1's out-neighbours wait for its relay, and those after them
+    net.cut = set()
+    net.control(Handshake(fingerprint(paper)))
+    net.run(net.when(lambda rt: rt.phase is Phase.READY))
+    assert all(rt.ignored_controls == 0 for rt in net.runtimes.values())
+    t0 = net.clock.time() + 0.5
+    net.control(Start(t0, SCALE))
+    net.run()
+    _assert_reference(net)
+
+
 def test_supervisor_gone_for_the_grace_stops_the_agent(paper):
     net = _net(paper, agents=[1], supervisor_grace=5.0)
     key = keys.supervisor_alive(RUN)
