@@ -23,13 +23,12 @@ class AgentNode:
                  clock: Clock = SYSTEM, inbound: Inbound | None = None) -> None:
         self.inbound = Inbound() if inbound is None else inbound
         self.rt = AgentRuntime(scenario, opts, connect, self.inbound.put, clock)
-        self.rt_priority = opts.rt_priority
 
     def main(self) -> int:
         """Run every phase; always end with a summary to the supervisor."""
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, self._on_signal)
-        drive(self.rt, self.inbound, self.rt_priority)
+        drive(self.rt, self.inbound, self.rt.opts.rt_priority)
         return 0
 
     def _on_signal(self, signum: int, _frame: Any) -> None:

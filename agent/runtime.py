@@ -154,7 +154,8 @@ class AgentRuntime:
         late, with the next one that has something to do, or when an item arrives, first
         (:meth:`catch_up`). Its results are the same; only its deadline is gone (such a
         boundary is never an overrun). A waiting agent costs nothing, and at 100 agents the
-        per-step wake-up was most of a step's CPU (README, performance).
+        per-step wake-up was most of a step's CPU (README, performance). The boundary it wakes
+        for is kept (``wake_step``): :meth:`catch_up` and the overrun count read it.
         """
         due = self.next_deadline()
         w = self._wake_step()

@@ -52,6 +52,8 @@ class State(enum.Enum):
 ACTIVE = (State.JOINED, State.READY, State.RUNNING)
 # the states in which the run no longer waits for an agent
 SETTLED = (State.SUMMARY, State.STOPPED, State.DIED)
+# its token went (cut off, lost): a PUT now is the agent back
+GONE = (State.GONE, State.AWAY, State.LOST)
 
 
 @dataclass(frozen=True)
@@ -174,7 +176,7 @@ class Fleet:
         life.summary = body
         if life.state in (State.EXPECTED, State.LAUNCHED, State.DIED):
             return  # never seen to join: kept, but it moves nothing
-        gone = life.state in (State.GONE, State.AWAY, State.LOST) or life.exited
+        gone = life.state in GONE or life.exited
         self._go(agent, State.STOPPED if gone else State.SUMMARY, f"summary at step {body['step']}")
 
     def exited(self, agent: int, code: int | None) -> None:

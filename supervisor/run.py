@@ -31,7 +31,7 @@ from supervisor.endings import Interrupted, NotStarted, Signals, StartRefused, g
 from supervisor.exits import watch_exit
 from supervisor.faults import Restarter
 from supervisor.launcher import Launcher
-from supervisor.lifecycle import Change, Fleet, State
+from supervisor.lifecycle import GONE, Change, Fleet, State
 from supervisor.recorder import Recorder
 from supervisor.secrets import Secrets
 from transport.supervisor import SupervisorLink
@@ -47,7 +47,6 @@ REFRESH_S = 1.0
 BATCH_S = 0.02
 # the handshake sent again at most this often while agents come back during it
 HANDSHAKE_AGAIN_S = 1.0
-GONE_STATES = (State.GONE, State.AWAY, State.LOST)
 
 
 @dataclass(frozen=True)
@@ -370,7 +369,7 @@ class Supervisor:
 
     def _on_live(self, agent: int, put: bool) -> None:
         self.router_check = True  # a DELETE may be the router's outage: judged with it
-        if put and self.handshaking and self.fleet.lives[agent].state in GONE_STATES:
+        if put and self.handshaking and self.fleet.lives[agent].state in GONE:
             self.handshake_again = True
         (self.view.alive.add if put else self.view.alive.discard)(agent)
         self.fleet.live(agent, put)
