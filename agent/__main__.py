@@ -9,11 +9,11 @@ import zenoh
 from agent.args import Loader, options
 from agent.node import AgentNode, AgentOptions
 from agent.orphan import stop_with_parent
-from agent.session import make_config, security
-from protocol import sched
+from agent.connection import make_config, security
+from transport import sched
 from protocol.errors import EtcnetError
 from protocol.scenario import Scenario, load
-from transport.agent import AgentLink
+from transport.agent_link import AgentLink
 from transport.session import open_session
 
 

@@ -12,7 +12,7 @@ from typing import Callable
 
 from agent import checkpoint
 from agent.node import AgentOptions
-from protocol.flags import OneLineParser, add_zenoh_flags, integer, number, run_id
+from transport.flags import OneLineParser, add_zenoh_flags, integer, number, run_id
 from protocol.scenario import INITS, RULES, Scenario, load
 
 # path -> scenario: ``load`` itself, or a cache of it (agent/forkserver.py)

@@ -18,8 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from protocol import keys
-
+from protocol.wire import keys
 FORMAT = 1
 
 

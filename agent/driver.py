@@ -24,8 +24,7 @@ import time
 from agent.inbound import Inbound
 from agent.phase import Phase
 from agent.runtime import AgentRuntime
-from protocol import sched
-
+from transport import sched
 MAX_SLEEP_S = 0.05
 # a wait on the queue is woken by whatever arrives; the bound is only a guard
 MAX_WAIT_S = 1.0

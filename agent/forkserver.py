@@ -8,7 +8,7 @@ Zenoh never runs here: a session opened in a child hangs when the parent had Zen
 that all opened a session (measured here). The server is single-threaded (BLAS on one thread,
 SIGCHLD through a wakeup pipe), so nothing is locked at fork time.
 
-It reads spawn requests on stdin and answers on stdout (protocol/forkwire.py); it reports
+It reads spawn requests on stdin and answers on stdout (transport/forkwire.py); it reports
 every child it reaps with its exit code. Each child is its own session and process group
 (the launcher's SIGTERM and SIGKILL reach it and its children alone), writes to its log file,
 and stops when the server is gone, as the server does when its ``--parent`` is gone: the
@@ -28,8 +28,7 @@ import sys
 import traceback
 from typing import TYPE_CHECKING, NoReturn
 
-from protocol import forkwire
-
+from transport import forkwire
 if TYPE_CHECKING:
     from protocol.scenario import Scenario
 
@@ -38,7 +37,7 @@ if TYPE_CHECKING:
 ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # what every agent imports but Zenoh: loaded here once, shared by every child (copy on write)
 PRELOAD = ("numpy", "scipy.linalg", "msgpack", "agent.node", "agent.checkpoint", "agent.orphan",
-           "agent.clock", "protocol.core", "protocol.messages", "protocol.netconfig")
+           "agent.stepclock", "protocol.core", "protocol.wire.messages", "transport.settings")
 
 
 class Scenarios:

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from protocol.bodies import Summary, Telemetry
+from protocol.wire.bodies import Summary, Telemetry
 from protocol.core import AgentCore
 
 if TYPE_CHECKING:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import signal
 from typing import Any
 
-from agent.clock import SYSTEM, Clock
+from agent.stepclock import SYSTEM, Clock
 from agent.driver import drive
 from agent.inbound import Inbound
 from agent.options import AgentOptions

@@ -24,5 +24,5 @@ class AgentOptions:
     checkpoint_dir: str | None = None
     restore: bool = False
     connect: tuple[str, ...] = ()
-    rt_priority: int = 0  # SCHED_FIFO priority of the real-time phase (protocol/sched.py); 0: off
+    rt_priority: int = 0  # SCHED_FIFO priority of the real-time phase (transport/sched.py); 0: off
     coalesce: bool = True  # boundaries with nothing to do taken late, together (runtime.next_wake)

@@ -5,10 +5,10 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from agent.refetch import SentLog
-from protocol.bodies import Ready, Summary, Telemetry
+from protocol.wire.bodies import Ready, Summary, Telemetry
 from protocol.core import Record
 from protocol.handshake import HandshakeMsg
-from protocol.messages import Event, Relay, Status, encode
+from protocol.wire.messages import Event, Relay, Status, encode
 
 
 class Publisher:
@@ -17,7 +17,7 @@ class Publisher:
     Parameters
     ----------
     link : object
-        ``publish(topic, payload)`` (``transport.agent.AgentLink``, ``agent.memory.MemoryLink``).
+        ``publish(topic, payload)`` (``transport.agent_link.AgentLink``, ``devkit.memnet.MemoryLink``).
     run, agent : str, int
         Who sends.
     wall : callable

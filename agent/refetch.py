@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections import deque
 from typing import Callable
 
-from protocol.messages import MAX_GAP
+from protocol.wire.messages import MAX_GAP
 
 RETRY_S = 0.2
 

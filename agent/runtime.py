@@ -4,7 +4,7 @@ The runtime is moved by what arrives (:meth:`AgentRuntime.take`, one inbound ite
 time (:meth:`AgentRuntime.on_time` once :meth:`AgentRuntime.next_deadline` has come: a step
 boundary, the stop grace, the supervisor's grace, the restore's match timeout). It never
 waits itself: a driver does (agent/driver.py blocks on the inbound queue until the next
-deadline; agent/memory.py runs several runtimes on one fake clock). Phases: agent/phase.py.
+deadline; devkit/memnet.py runs several runtimes on one fake clock). Phases: agent/phase.py.
 """
 
 from __future__ import annotations
@@ -18,18 +18,18 @@ from typing import Any, Callable
 import numpy as np
 
 from agent import checkpoint, restore
-from agent.clock import SYSTEM, Clock, RealTimeClock
+from agent.stepclock import SYSTEM, Clock, RealTimeClock
 from agent.inbound import Item
 from agent.logbook import Logbook, summary, telemetry
 from agent.options import CHECKPOINT_EVERY, MATCH_TIMEOUT_S, AgentOptions
 from agent.phase import AWAITS, HANDSHAKE_AGAIN, Phase
 from agent.publishing import Publisher
 from agent.refetch import Refetcher
-from agent.watch import Watch
-from protocol.bodies import ClockReply, Ready
+from agent.presence import Watch
+from protocol.wire.bodies import ClockReply, Ready
 from protocol.core import AgentCore
 from protocol.handshake import Handshake, handshake_rounds
-from protocol.messages import Control, Expect, Inbox, Relay, Status, encode
+from protocol.wire.messages import Control, Expect, Inbox, Relay, Status, encode
 from protocol.model import Model
 from protocol.scenario import Scenario
 
@@ -79,12 +79,12 @@ class AgentRuntime:
     opts : AgentOptions
         Id, run id, telemetry rate, clock offset, graces, checkpoints.
     connect : callable
-        ``connect(put, clock_reply, neighbours)``: the link (``transport.agent.AgentLink``
-        over Zenoh, ``agent.memory.MemoryLink`` in tests) that feeds ``put`` and publishes.
+        ``connect(put, clock_reply, neighbours)``: the link (``transport.agent_link.AgentLink``
+        over Zenoh, ``devkit.memnet.MemoryLink`` in tests) that feeds ``put`` and publishes.
     put : callable
         ``put(tag, agent, data)`` of the inbound queue the driver feeds :meth:`take` from.
     clock : Clock
-        Wall and monotonic time (``agent.memory.FakeClock`` in tests).
+        Wall and monotonic time (``devkit.memnet.FakeClock`` in tests).
     say : callable
         Where the runtime's log lines go.
     """
@@ -405,7 +405,7 @@ class AgentRuntime:
             self._stop()
         elif (msg.kind == "handshake" and self.phase in HANDSHAKE_AGAIN
               and msg.body.hash == self.hash):
-            # the supervisor saw a session come back during the handshake (supervisor/run.py)
+            # the supervisor saw a session come back during the handshake (supervisor/run/network_run.py)
             self.out.handshake_again()
         elif msg.kind != AWAITS.get(self.phase):
             self.ignored_controls += 1  # well formed, but not what this phase waits for

@@ -4,7 +4,7 @@ Usage: python bench/agent_step.py [--sizes 6,20] [--T 4] [--rule predictor] [--r
        python bench/agent_step.py --cold [--against COMMIT] [--sizes 6,20] [--T 4] [--repeat 3]
 
 Runs every agent of the scenario (the paper's for 6, a random digraph otherwise) through its
-real-time phase with agent/memory.py (no Zenoh, no sleep) and prints, per N, the CPU time per
+real-time phase with devkit/memnet.py (no Zenoh, no sleep) and prints, per N, the CPU time per
 agent-step of the whole runtime (boundary, records taken, publishing, telemetry, log) beside
 the core's step alone (``advance`` + ``control``, as bench/core_step.py measures it): what the
 runtime costs around the maths. Minimum of ``--repeat`` runs (the machine is shared).
@@ -31,11 +31,11 @@ HERE = Path(__file__).resolve()
 # the code measured: this tree, or the commit --against exported (set by the parent process)
 REPO = Path(os.environ.get("AGENT_STEP_CODE", HERE.parents[1]))
 sys.path.insert(0, str(REPO))
-from agent.memory import MemoryNet  # noqa: E402
+from devkit.memnet import MemoryNet  # noqa: E402
 from agent.phase import Phase  # noqa: E402
-from protocol.bodies import Handshake, Start  # noqa: E402
+from protocol.wire.bodies import Handshake, Start  # noqa: E402
 from protocol.fingerprint import fingerprint  # noqa: E402
-from protocol.generate import random_scenario_text  # noqa: E402
+from devkit.graphs import random_scenario_text  # noqa: E402
 from protocol.reference import Reference  # noqa: E402
 from protocol.scenario import load  # noqa: E402
 from protocol.threads import one_blas_thread  # noqa: E402

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from protocol.core import AgentCore
-from protocol.generate import random_digraph
+from devkit.graphs import random_digraph
 from protocol.model import Model
 from protocol.reference import run_handshake
 from protocol.scenario import from_mapping

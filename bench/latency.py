@@ -36,7 +36,7 @@ import zenoh
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from protocol.netconfig import settings  # noqa: E402
+from transport.settings import settings  # noqa: E402
 
 
 def conf(mode: str, connect=(), listen=()) -> zenoh.Config:
@@ -127,7 +127,7 @@ def paced(endpoint: str, key: str, me: int, ring: int, t0: float, period: float,
 
 def paced_one_way(period: float, steps: int, ring: int = 6) -> np.ndarray:
     """Publish -> arrival of the paced ring (every member's arrivals against its sender)."""
-    from supervisor.session import free_port
+    from transport.config import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with zenoh.open(conf("router", listen=[endpoint])):
@@ -142,7 +142,7 @@ def paced_one_way(period: float, steps: int, ring: int = 6) -> np.ndarray:
 
 
 def bare_one_way(count: int) -> np.ndarray:
-    from supervisor.session import free_port
+    from transport.config import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with zenoh.open(conf("router", listen=[endpoint])):

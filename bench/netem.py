@@ -19,7 +19,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from tests.netns import Namespaces, run_across  # noqa: E402
+from devkit.netns import Namespaces, run_across  # noqa: E402
 
 CONDITIONS = [("none", 0, 0.0), ("delay 2 ms", 2, 0.0), ("delay 10 ms", 10, 0.0),
               ("delay 50 ms", 50, 0.0), ("loss 1%", 0, 0.01), ("loss 5%", 0, 0.05),

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 
-from protocol.generate import random_scenario_text
+from devkit.graphs import random_scenario_text
 
 REPO = Path(__file__).resolve().parents[1]
 # CPU from /proc, for every bench that reads it

@@ -33,7 +33,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from bench.realtime import paper, random_scenario, run_ns  # noqa: E402
-from supervisor.session import free_port  # noqa: E402
+from transport.config import free_port  # noqa: E402
 
 H = 0.01
 

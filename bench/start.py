@@ -32,7 +32,7 @@ sys.path.insert(0, str(REPO))
 from bench.realtime import paper, random_scenario  # noqa: E402
 from bench.scale import cpu_of  # noqa: E402
 
-# supervisor.run.RunOptions.start_lead: t0 is this long after the start line is logged
+# supervisor.run.network_run.RunOptions.start_lead: t0 is this long after the start line is logged
 START_LEAD_S = 0.5
 POLL_S = 0.1
 STAMP = re.compile(r"^\[\s*([0-9.]+)s\] (.*)$", re.M)

@@ -54,7 +54,7 @@ def phases(argv: list[str], loader=None) -> dict[str, float]:
     mark("agent modules")
     import zenoh
     import agent.__main__ as main_module
-    from transport.agent import AgentLink
+    from transport.agent_link import AgentLink
     from transport.session import open_session
     mark("zenoh + transport")
     conf, sc, opts = main_module.parse(argv, *([loader] if loader else []))
@@ -101,7 +101,7 @@ def main() -> None:
         print(json.dumps(phases(json.loads(a.child))))
         return
     from bench.realtime import paper, random_scenario
-    from supervisor.session import free_port
+    from transport.config import free_port
 
     port = free_port()
     router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", f"tcp/127.0.0.1:{port}"],

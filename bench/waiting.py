@@ -27,7 +27,7 @@ sys.path.insert(0, str(REPO))
 
 from bench.realtime import TICKS, cpu_seconds, random_scenario, run_ns  # noqa: E402
 from protocol import keys  # noqa: E402
-from supervisor.session import free_port, make_config  # noqa: E402
+from transport.config import free_port, make_config  # noqa: E402
 from transport.liveliness import live_tokens  # noqa: E402
 
 

@@ -34,7 +34,7 @@ def paper():
 
 def random_graph(N: int, rng: np.random.Generator, p: float = 0.3) -> np.ndarray:
     """A weighted digraph with a directed spanning tree rooted at agent 1."""
-    from protocol.generate import random_digraph
+    from devkit.graphs import random_digraph
 
     return random_digraph(N, rng, p, (0.5, 2.0))
 

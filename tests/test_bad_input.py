@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from protocol import keys
-from supervisor.session import free_port, make_config
+from protocol.wire import keys
+from transport.config import free_port, make_config
 from transport.liveliness import live_tokens
 from tests.conftest import LIMITS, REPO, SCENARIOS, wait_for
 

@@ -5,10 +5,10 @@ import time
 
 import pytest
 
-from protocol.bodies import ClockReply, Summary
+from protocol.wire.bodies import ClockReply, Summary
 from protocol.errors import REASONS, RejectError
-from protocol.messages import CONTROL_KINDS, Control, Expect, Status, decode, encode
-from tests.wire import N, S, THETA, bad_data, envelope, n, valid_bodies
+from protocol.wire.messages import CONTROL_KINDS, Control, Expect, Status, decode, encode
+from tests.lib.wire_samples import N, S, THETA, bad_data, envelope, n, valid_bodies
 
 RUN = "b1"
 EX = Expect(RUN, 3, n, THETA, N, S, time.time)

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from supervisor.session import free_port
+from transport.config import free_port
 from tests.conftest import REPO, SCENARIOS, assert_gone
 
 pytestmark = pytest.mark.slow

@@ -11,7 +11,7 @@ import yaml
 
 from agent.__main__ import parse as parse_agent
 from protocol.scenario import load
-from supervisor.cli import parser as supervisor_parser
+from supervisor.cli.main import parser as supervisor_parser
 from tests.conftest import REPO
 
 ROUTER_PORT = "7447"

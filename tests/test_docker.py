@@ -16,7 +16,7 @@ import pytest
 from protocol.reference import simulate
 from protocol.scenario import load
 from tests.conftest import SCENARIOS, telemetry_past, wait_for
-from tests.dockerenv import Docker, DockerUnavailable, Project, docker_processes
+from tests.lib.dockerenv import Docker, DockerUnavailable, Project, docker_processes
 
 pytestmark = [pytest.mark.slow, pytest.mark.docker]
 AGENTS = [f"agent{i}" for i in range(1, 7)]

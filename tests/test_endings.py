@@ -11,8 +11,8 @@ import sys
 
 import pytest
 
-from protocol.netconfig import agent_user
-from supervisor.secrets import make_secrets
+from transport.settings import agent_user
+from supervisor.run.credentials import make_secrets
 from tests.conftest import LIMITS, REPO, SCENARIOS, agent_pids, assert_gone
 
 pytestmark = pytest.mark.slow

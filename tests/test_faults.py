@@ -64,7 +64,7 @@ def _router(port: int) -> subprocess.Popen:
 
 
 def test_router_killed_and_restarted_every_gap_refetched(tmp_path, capsys):
-    from supervisor.session import free_port
+    from transport.config import free_port
 
     port, out = free_port(), tmp_path / "run"
     routers = [_router(port)]

@@ -9,11 +9,11 @@ from hypothesis import strategies as st
 
 import time
 
-from protocol.bodies import Handshake, Ready, Start, Stop, Telemetry, STOP_REASONS
+from protocol.wire.bodies import Handshake, Ready, Start, Stop, Telemetry, STOP_REASONS
 from protocol.errors import RejectError
-from protocol.messages import (CONTROL_KINDS, REASONS, Control, Event, Expect, Inbox, Relay, Status,
+from protocol.wire.messages import (CONTROL_KINDS, REASONS, Control, Event, Expect, Inbox, Relay, Status,
                                decode, encode)
-from tests.wire import COUNTERS, valid_bodies
+from tests.lib.wire_samples import COUNTERS, valid_bodies
 
 RUN = "fz"
 N, n = 6, 2

@@ -8,12 +8,12 @@ import msgpack
 import pytest
 import zenoh
 
-from protocol import keys
-from protocol.messages import Event, encode
-from supervisor.session import free_port, make_config
-from protocol.messages import CONTROL_KINDS
+from protocol.wire import keys
+from protocol.wire.messages import Event, encode
+from transport.config import free_port, make_config
+from protocol.wire.messages import CONTROL_KINDS
 from tests.conftest import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, wait_for
-from tests.wire import bad_data, envelope, valid_bodies
+from tests.lib.wire_samples import bad_data, envelope, valid_bodies
 
 pytestmark = pytest.mark.slow
 

@@ -8,7 +8,7 @@ import pytest
 
 from protocol.fingerprint import fingerprint
 from protocol.scenario import load
-from supervisor.session import free_port
+from transport.config import free_port
 from tests.conftest import LIMITS, REPO, SCENARIOS, jsonl_has, wait_for
 
 pytestmark = pytest.mark.slow

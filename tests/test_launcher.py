@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol import forkwire
+from transport import forkwire
 import protocol.model
 from protocol.model import Model, prebuild
 from protocol.reference import simulate
-from supervisor.launcher import LAUNCHERS, Launcher
+from supervisor.run.launcher import LAUNCHERS, Launcher
 from tests.conftest import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, assert_gone, etcnet, wait_for
 
 PAPER = str(SCENARIOS / "paper.toml")
@@ -101,7 +101,7 @@ def test_sigkill_of_the_forkserver_takes_its_agents(tmp_path):
 
 def test_sigkill_of_the_launching_process_takes_server_and_agents(tmp_path):
     """A supervisor killed with -9: its fork server, then every agent, stop (PDEATHSIG chain)."""
-    code = ("import sys, json; from pathlib import Path; from supervisor.launcher import Launcher;"
+    code = ("import sys, json; from pathlib import Path; from supervisor.run.launcher import Launcher;"
             f"la = Launcher(Path({str(tmp_path / 'agents')!r}), 'fork');"
             "import os; argv = lambda a: [sys.argv[1], '--id', str(a), '--run', 'r', '-e', sys.argv[2], "
             "'--parent', str(os.getpid())];"

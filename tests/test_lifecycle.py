@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from supervisor.lifecycle import COME_BACK_S, REJOIN_S, SETTLE_S, Change, Fleet, State
+from supervisor.run.lifecycle import COME_BACK_S, REJOIN_S, SETTLE_S, Change, Fleet, State
 
 
 class FakeClock:

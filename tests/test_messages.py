@@ -3,10 +3,10 @@
 import msgpack
 import pytest
 
-from protocol import keys
+from protocol.wire import keys
 from protocol.errors import RejectError
-from protocol.bodies import Ready, Start, Stop
-from protocol.messages import Control, Event, Expect, Inbox, Relay, Status, decode, encode
+from protocol.wire.bodies import Ready, Start, Stop
+from protocol.wire.messages import Control, Event, Expect, Inbox, Relay, Status, decode, encode
 
 EX = Expect("r1", None, 2, 10, 6)
 GOOD = Event("r1", 4, 3, 17, [0.5, -0.25], [0.125] * 10)
@@ -72,7 +72,7 @@ def test_inbox_marks_gaps_and_accepts_each_missing_record_once():
 
 
 def test_a_forged_huge_sequence_number_costs_bounded_memory():
-    from protocol.messages import MAX_GAP
+    from protocol.wire.messages import MAX_GAP
 
     box = Inbox(EX)
     box.event(4, encode(Event("r1", 4, 10**12, 1, [0.5, 0.1], [0.0] * 10)))

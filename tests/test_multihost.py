@@ -11,8 +11,8 @@ import subprocess
 import pytest
 
 from tests.conftest import assert_equal_to_reference, assert_gone
-from supervisor.secrets import make_secrets
-from tests.netns import HOSTS, ROUTER_PORT, Namespaces, run_across
+from supervisor.run.credentials import make_secrets
+from devkit.netns import HOSTS, ROUTER_PORT, Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
 
@@ -91,9 +91,9 @@ def test_secure_run_across_four_hosts(testbed, tmp_path):
     for creds, expected in ((tmp_path / "secrets" / "supervisor.cred", 0), (None, 3)):
         extra = (f"client_credentials(*read_credentials(Path({str(creds)!r})))" if creds else "()")
         probe = ("import sys, zenoh; from pathlib import Path; "
-                 "from supervisor.session import make_config; "
-                 "from supervisor.secrets import read_credentials; "
-                 "from protocol.netconfig import client_credentials; "
+                 "from transport.config import make_config; "
+                 "from supervisor.run.credentials import read_credentials; "
+                 "from transport.settings import client_credentials; "
                  f"c = make_config('client', ['tcp/{testbed.addr['router']}:{ROUTER_PORT}'], [], None, [], "
                  f"{extra}); c.insert_json5('connect/timeout_ms', '2000')\n"
                  "try:\n    zenoh.open(c).close()\nexcept zenoh.ZError:\n    sys.exit(3)")

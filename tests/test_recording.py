@@ -143,7 +143,7 @@ def test_replay_reproduces_the_report(live_run, tmp_path):
 
 
 def test_compare_prints_both_runs_and_the_difference(live_run, tmp_path):
-    from tests.synthetic import write_run
+    from tests.lib.synthetic import write_run
 
     out, summary, _ = live_run
     ref = write_run(tmp_path / "reference", scenario=SCENARIOS / "paper.toml", rule="predictor")

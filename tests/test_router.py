@@ -6,8 +6,8 @@ import sys
 import pytest
 import zenoh
 
-from protocol import keys
-from supervisor.session import free_port, make_config
+from protocol.wire import keys
+from transport.config import free_port, make_config
 from tests.conftest import REPO
 
 pytestmark = pytest.mark.slow

@@ -10,8 +10,8 @@ import sys
 import pytest
 from markdown_it import MarkdownIt
 
-from protocol.generate import random_scenario_text
-from supervisor.outputs import fresh_folder
+from devkit.graphs import random_scenario_text
+from supervisor.runfolder.files import fresh_folder
 from tests.conftest import REPO, SCENARIOS, etcnet
 
 
@@ -89,7 +89,7 @@ def test_reproduce_writes_a_fresh_folder_and_tables_that_render(tmp_path):
 
 @pytest.fixture(scope="module")
 def hundred(tmp_path_factory):
-    from tests.synthetic import write_run
+    from tests.lib.synthetic import write_run
 
     return write_run(tmp_path_factory.mktemp("n100") / "run", N=100, T=5.0)
 

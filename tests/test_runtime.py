@@ -1,6 +1,6 @@
 """The agent runtime without Zenoh: runtimes on an in-memory bus and one fake clock, no sleep.
 
-Every phase and fault of agent/runtime.py's state machine, driven by agent/memory.py's
+Every phase and fault of agent/runtime.py's state machine, driven by devkit/memnet.py's
 discrete-event loop; a whole network is compared with the reference bit for bit.
 """
 
@@ -9,17 +9,17 @@ import time
 import numpy as np
 import pytest
 
-from agent.memory import Idle, MemoryNet
+from devkit.memnet import Idle, MemoryNet
 from agent.phase import Phase
-from protocol import keys
-from protocol.bodies import Handshake, Start, Stop, Summary
+from protocol.wire import keys
+from protocol.wire.bodies import Handshake, Start, Stop, Summary
 from protocol.fingerprint import fingerprint
-from protocol.generate import random_scenario_text
-from protocol.messages import Control, Expect, Status, decode, encode
+from devkit.graphs import random_scenario_text
+from protocol.wire.messages import Control, Expect, Status, decode, encode
 from protocol.reference import Reference
 from protocol.scenario import load
 from protocol.threads import one_blas_thread
-from tests.wire import bad_data, envelope, valid_bodies
+from tests.lib.wire_samples import bad_data, envelope, valid_bodies
 
 RUN = "mem1"
 SCALE = 4.0
@@ -371,7 +371,7 @@ def test_telemetry_samples_common_steps_each_agent_sending_at_its_own_lag(paper)
     # the dashboard's consensus error needs every agent's state at the same steps; agent i
     # sends its sample of step s at s + telemetry_lag(i): no boundary carries N samples
     from agent.runtime import telemetry_lag
-    from protocol.bodies import Telemetry
+    from protocol.wire.bodies import Telemetry
 
     net = _net(paper)
     sent: dict[int, list[tuple[int, int]]] = {i: [] for i in net.runtimes}

@@ -1,4 +1,4 @@
-"""SCHED_FIFO for the real-time phase (protocol/sched.py, agent/driver.py, --rt-priority)."""
+"""SCHED_FIFO for the real-time phase (transport/sched.py, agent/driver.py, --rt-priority)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,7 @@ import pytest
 
 from agent.driver import drive
 from agent.phase import Phase
-from protocol import sched
-
+from transport import sched
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -8,12 +8,12 @@ import msgpack
 import pytest
 import zenoh
 
-from protocol import keys
-from protocol.bodies import Stop
-from protocol.messages import Control, Event, encode
-from protocol.netconfig import client_credentials
-from supervisor.secrets import read_credentials
-from supervisor.session import free_port, make_config
+from protocol.wire import keys
+from protocol.wire.bodies import Stop
+from protocol.wire.messages import Control, Event, encode
+from transport.settings import client_credentials
+from supervisor.run.credentials import read_credentials
+from transport.config import free_port, make_config
 from tests.conftest import REPO, SCENARIOS, assert_equal_to_reference, wait_for
 
 pytestmark = pytest.mark.slow

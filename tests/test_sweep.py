@@ -8,8 +8,8 @@ import pytest
 
 from protocol.reference import consensus_error, simulate
 from protocol.scenario import load
-from supervisor import pareto
-from supervisor.sweep import Job, Sweep, execute, parse_seeds, run_job, window_rms
+from supervisor.analysis import pareto
+from supervisor.analysis.sweeps import Job, Sweep, execute, parse_seeds, run_job, window_rms
 from tests.conftest import SCENARIOS, etcnet
 
 

@@ -6,8 +6,8 @@ import subprocess
 import pytest
 import zenoh
 
-from protocol.netconfig import tls
-from supervisor.session import free_port, make_config
+from transport.settings import tls
+from transport.config import free_port, make_config
 from tests.conftest import wait_for
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")

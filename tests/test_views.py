@@ -7,7 +7,7 @@ import pytest
 from rich.console import Console
 
 from protocol.reference import consensus_error, simulate
-from supervisor.dashboard import COLLAPSE_ABOVE, LINE_MAX, View
+from supervisor.view.dashboard import COLLAPSE_ABOVE, LINE_MAX, View
 
 
 def _tel(step: int, x, **counts) -> dict:

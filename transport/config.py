@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import re
+import socket
 from typing import Sequence
 
 import zenoh
 
-from protocol.netconfig import settings
+from transport.settings import settings
 
 # Zenoh's messages end with the Rust source location, of no use to a user
 _LOCATION = re.compile(r"\s+at /\S+\.rs:\d+\.?")
@@ -45,3 +46,10 @@ def _flag_of(key: str) -> str:
     if key == "mode":
         return "-m"
     return f"--cfg {key}"
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port nobody listens on now, so two runs (two embedded routers) can go side by side."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]

@@ -1,0 +1,311 @@
+"""Wire messages: msgpack maps, one encode, one strict decode, a version on each.
+
+Grouped by direction:
+
+- agent -> agent: :class:`Event` (a record), :class:`Relay` (handshake round);
+- agent -> supervisor: :class:`Status` (a body of kind ready, telemetry, summary, clock);
+- supervisor -> agents: :class:`Control` (a body of kind handshake, start, stop).
+
+Bodies are typed and checked field by field in :mod:`protocol.wire.bodies`.
+
+:func:`decode` rejects with a :class:`~protocol.errors.RejectError` whose
+``reason`` is a short counter key; nothing it rejects reaches the core.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any, Callable, ClassVar
+
+import msgpack
+import numpy as np
+
+from protocol.wire import fields as fl
+from protocol.wire.bodies import CONTROL_BODIES, STATUS_BODIES, data_of, parse
+from protocol.core import Record
+from protocol.errors import REASONS, RejectError
+from protocol.handshake import HandshakeMsg
+
+VERSION = 1
+# a sender keeps this many records for refetch; older gaps can only be superseded
+MAX_GAP = 256
+
+
+@dataclass(frozen=True)
+class Event:
+    """A record of ``agent`` (agent -> agent)."""
+
+    TYPE: ClassVar[str] = "event"
+    run: str
+    agent: int
+    seq: int
+    step: int
+    x: list[float]
+    theta: list[float]
+
+    def record(self) -> Record:
+        return Record(self.agent, self.seq, self.step, np.array(self.x), np.array(self.theta))
+
+    @classmethod
+    def of(cls, run: str, rec: Record) -> "Event":
+        return cls(run, rec.agent, rec.seq, rec.step, rec.x.tolist(), rec.theta.tolist())
+
+
+@dataclass(frozen=True)
+class Relay:
+    """One handshake round of ``agent`` (agent -> agent)."""
+
+    TYPE: ClassVar[str] = "relay"
+    run: str
+    agent: int
+    round: int
+    x0: list[float]
+    theta: list[float]
+    known: list[bool]
+
+    def message(self) -> HandshakeMsg:
+        return HandshakeMsg(self.agent, self.round, np.array(self.x0), np.array(self.theta),
+                            tuple(self.known))
+
+    @classmethod
+    def of(cls, run: str, msg: HandshakeMsg) -> "Relay":
+        return cls(run, msg.agent, msg.round, msg.x0.tolist(), msg.theta.tolist(), list(msg.known))
+
+
+@dataclass(frozen=True)
+class Status:
+    """Agent -> supervisor: ``body`` is a Ready, Telemetry, Summary or ClockReply."""
+
+    TYPE: ClassVar[str] = "status"
+    run: str
+    agent: int
+    body: Any
+
+    @property
+    def kind(self) -> str:
+        return self.body.KIND
+
+
+@dataclass(frozen=True)
+class Control:
+    """Supervisor -> agents: ``body`` is a Handshake, Start or Stop."""
+
+    TYPE: ClassVar[str] = "control"
+    run: str
+    body: Any
+
+    @property
+    def kind(self) -> str:
+        return self.body.KIND
+
+
+MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control)}
+# a status or control message is an envelope; its kind says which body the data is
+BODIES = {Status: STATUS_BODIES, Control: CONTROL_BODIES}
+CONTROL_KINDS = tuple(CONTROL_BODIES)
+
+
+def _wire_fields(cls: type) -> set[str]:
+    names = {f.name for f in fields(cls)}
+    return names - {"body"} | {"kind", "data"} if cls in BODIES else names
+
+
+# the field names on the wire, per message type (decode checks them for every message)
+WIRE_FIELDS = {cls: _wire_fields(cls) for cls in MESSAGES.values()}
+
+
+def encode(msg: Event | Relay | Status | Control) -> bytes:
+    """The one encoding: a msgpack map with ``v`` and ``type`` first; bodies as kind and data."""
+    body = {"v": VERSION, "type": msg.TYPE}
+    for f in fields(msg):
+        if f.name == "body":
+            body.update(kind=msg.body.KIND, data=data_of(msg.body))
+        else:
+            body[f.name] = getattr(msg, f.name)
+    return msgpack.packb(body, use_bin_type=True)
+
+
+@dataclass(frozen=True)
+class Expect:
+    """What decode checks beyond the format: the run, the key's agent, the shapes, the
+    run's step count and the receiver's clock (None: not checked)."""
+
+    run: str
+    key_agent: int | None = None
+    n: int | None = None
+    theta_size: int | None = None
+    N: int | None = None
+    steps: int | None = None
+    now: Callable[[], float] | None = None
+
+
+def decode(payload: bytes, expect: Expect, want: type | None = None) -> Any:
+    """Strictly decode ``payload``; raise :class:`RejectError` with a reason."""
+    body = _unpack(payload)
+    if body.get("v") != VERSION:
+        raise RejectError("version", f"expected {VERSION}, found {body.get('v')!r}")
+    kind = body.get("type")
+    cls = MESSAGES.get(kind) if isinstance(kind, str) else None
+    if cls is None or (want is not None and cls is not want):
+        raise RejectError("type", f"found {body.get('type')!r}")
+    names = WIRE_FIELDS[cls]
+    if set(body) - {"v", "type"} != names:
+        raise RejectError("fields", f"expected {sorted(names)}, found "
+                          f"{sorted(map(str, set(body) - {'v', 'type'}))[:12]}")
+    args = {k: body[k] for k in names}
+    if args["run"] != expect.run:
+        raise RejectError("run", f"expected {expect.run!r}, found {str(args['run'])[:40]!r}")
+    if cls in BODIES:
+        kinds = BODIES[cls]
+        if not isinstance(args["kind"], str) or args["kind"] not in kinds:
+            raise RejectError("kind", f"{cls.TYPE} kind {str(args['kind'])[:40]!r}")
+        args["body"] = parse(kinds[args.pop("kind")], args.pop("data"), expect)
+    msg = cls(**args)
+    _check(msg, expect)
+    return msg
+
+
+def _unpack(payload: bytes) -> dict:
+    try:
+        body = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except msgpack.ExtraData:
+        raise RejectError("trailing", "bytes after the message") from None
+    except Exception as exc:  # msgpack raises several unrelated types on garbage
+        raise RejectError("undecodable", type(exc).__name__) from None
+    if not isinstance(body, dict):
+        raise RejectError("undecodable", f"expected a map, found {type(body).__name__}")
+    return body
+
+
+_AGENT = fl.integer(1, lambda ex: ex.N)
+_COUNT = fl.integer()
+_STEP = fl.integer(0, fl.steps)
+_VEC_N = fl.vector(lambda ex: ex.n)
+_VEC_THETA = fl.vector(lambda ex: ex.theta_size)
+_KNOWN = fl.sequence(fl.boolean(), lambda ex: None if ex.N is None else ex.N - 1)
+
+
+def _check(msg: Any, ex: Expect) -> None:
+    if isinstance(msg, Control):
+        return
+    _AGENT(msg.agent, ex, "agent")
+    if ex.key_agent is not None and msg.agent != ex.key_agent:
+        raise RejectError("agent_mismatch", f"key says agent {ex.key_agent}, message {msg.agent}")
+    if isinstance(msg, Event):
+        _COUNT(msg.seq, ex, "seq")
+        _STEP(msg.step, ex, "step")
+        _VEC_N(msg.x, ex, "x")
+        _VEC_THETA(msg.theta, ex, "theta")
+    elif isinstance(msg, Relay):
+        _COUNT(msg.round, ex, "round")
+        _VEC_N(msg.x0, ex, "x0")
+        _VEC_THETA(msg.theta, ex, "theta")
+        _KNOWN(msg.known, ex, "known")
+
+
+class Inbox:
+    """Per-sender decoding for one receiver: strict decode, sequence check, counters.
+
+    Parameters
+    ----------
+    expect : Expect
+        The run and shapes; ``key_agent`` is filled per message from its key.
+    """
+
+    def __init__(self, expect: Expect) -> None:
+        self.expect = expect
+        # the expectation with each key's agent, made once (a dataclasses.replace a message
+        # was a third of the supervisor's decoding of telemetry)
+        self._keyed: dict[int | None, Expect] = {}
+        self.last_seq: dict[int, int] = {}
+        self.missing: dict[int, set[int]] = {}
+        self.gaps = 0
+        self.refetched = 0
+        self.beyond = 0
+        self.duplicates = 0
+        self.fetched_ahead: dict[int, set[int]] = {}
+        self.rejected: dict[str, int] = {}
+
+    def event(self, key_agent: int, payload: bytes, fetched: bool = False) -> Event | None:
+        """A new record from ``key_agent``, or None (rejected and counted, or a duplicate).
+
+        ``fetched`` says it came from the sender's queryable, not the subscription. A
+        sequence number that jumps marks the ones skipped as missing (a gap); a missing one
+        that arrives later is accepted once; a fetched one beyond the last seen was lost by
+        the subscription too (a gap, refetched at once). A record seen both ways is a
+        duplicate, not an error; any other old one is rejected.
+        """
+        try:
+            msg = decode(payload, self._with_key(key_agent), Event)
+        except RejectError as exc:
+            self.count(exc.reason)
+            return None
+        a, seq = msg.agent, msg.seq
+        last = self.last_seq.get(a, -1)
+        # a set only while some are missing: an agent polls ``missing`` at every boundary
+        missing = self.missing.get(a, ())
+        ahead = self.fetched_ahead.setdefault(a, set())
+        if seq > last:
+            first = max(last + 1, seq - MAX_GAP)
+            if first < seq:
+                self.missing.setdefault(a, set()).update(range(first, seq))
+            self.gaps += seq - last - 1 + fetched
+            self.refetched += fetched
+            self.beyond += first - last - 1
+            self.last_seq[a] = seq
+            if fetched:
+                ahead.add(seq)
+                if len(ahead) > MAX_GAP:
+                    ahead.discard(min(ahead))
+            return msg
+        if seq in missing:
+            missing.discard(seq)
+            if not missing:
+                del self.missing[a]
+            self.refetched += fetched
+            return msg
+        if fetched or seq in ahead:
+            ahead.discard(seq)
+            self.duplicates += 1
+            return None
+        self.count("seq_old")
+        return None
+
+    _STATE = ("last_seq", "missing", "gaps", "refetched", "beyond", "duplicates", "fetched_ahead",
+              "rejected")
+
+    def state(self) -> dict:
+        """The counters and sequence bookkeeping, for a checkpoint."""
+        return {k: getattr(self, k) for k in self._STATE}
+
+    def restore(self, state: dict) -> None:
+        for k in self._STATE:
+            setattr(self, k, state[k])
+
+    def first_missing(self, agent: int) -> int | None:
+        """The oldest sequence number of ``agent`` known to be lost, if any."""
+        missing = self.missing.get(agent)
+        return min(missing) if missing else None
+
+    def unrecovered(self) -> int:
+        """Sequence numbers found missing and never refetched."""
+        return self.beyond + sum(len(m) for m in self.missing.values())
+
+    def other(self, key_agent: int | None, payload: bytes, want: type) -> Any:
+        """Any other message type, or None (rejected and counted)."""
+        try:
+            return decode(payload, self._with_key(key_agent), want)
+        except RejectError as exc:
+            self.count(exc.reason)
+            return None
+
+    def count(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+
+    def _with_key(self, key_agent: int | None) -> Expect:
+        ex = self._keyed.get(key_agent)
+        if ex is None:
+            ex = self._keyed[key_agent] = dataclasses.replace(self.expect, key_agent=key_agent)
+        return ex

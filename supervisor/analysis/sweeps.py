@@ -1,0 +1,280 @@
+"""``etcnet sweep``: reference runs over rules, a threshold grid and seeds; Pareto curves.
+
+The error metric: for each run, the RMS of the consensus error ``||delta(t)||``
+(``delta_i = x_i - x_1`` stacked over i = 2..N) over the steps of a window
+``[t_a, t_b]`` (default the second half of the run, where the transient is over and
+the noise sets the error); a grid point pools its seeds as the RMS over the seeds.
+The ``periodic`` rule (every agent publishes every step) gives the noise floor, and
+each rule is compared at multiples of it, read off its Pareto envelope over the grid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import multiprocessing
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, Mapping, Sequence
+
+import numpy as np
+
+from protocol.design import resolve_gain
+from protocol.errors import EtcnetError
+from protocol.reference import consensus_error, simulate
+from protocol.scenario import RULES, Scenario
+from supervisor.analysis import pareto
+from supervisor.scenarios import scenario_from_args
+
+DEFAULT_RULES = ("zero-input", "predictor", "predictor-zoh", "predictor-rebase")
+DEFAULT_LEVELS = (1.14, 1.26, 1.5)
+DEFAULT_C0 = (0.0025, 0.004, 0.006, 0.01, 0.015, 0.025, 0.04, 0.06)
+FIELDS = ("rule", "c0", "c1", "alpha", "seed", "events", "rms_error", "final_error", "seconds")
+
+
+class SweepError(EtcnetError):
+    """A sweep flag out of shape, named."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One reference run of the sweep."""
+
+    rule: str
+    c0: float
+    c1: float
+    alpha: float
+    seed: int
+
+
+@dataclass(frozen=True, eq=False)
+class Sweep:
+    """What to run: the scenario (gain resolved), the rules, the grid, the seeds, the window."""
+
+    scenario: Scenario
+    rules: tuple[str, ...]
+    c0: tuple[float, ...]
+    c1: tuple[float, ...]
+    alpha: tuple[float, ...]
+    seeds: tuple[int, ...]
+    window: tuple[float, float]
+
+    def jobs(self) -> list[Job]:
+        """``periodic`` once per seed (it has no threshold), every other rule on the grid."""
+        tr = self.scenario.trigger
+        out = [Job(pareto.FLOOR_RULE, tr.c0, tr.c1, tr.alpha, s) for s in self.seeds]
+        for rule in self.rules:
+            if rule != pareto.FLOOR_RULE:
+                out += [Job(rule, *g, s) for g in itertools.product(self.c0, self.c1, self.alpha)
+                        for s in self.seeds]
+        return out
+
+
+def window_rms(err: np.ndarray, h: float, window: tuple[float, float]) -> float:
+    """RMS of one value per step (index s is t = s h) over the steps with t in the window."""
+    t = np.arange(len(err)) * h
+    inside = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+    return float(np.sqrt(np.mean(np.square(err[inside]))))
+
+
+def run_job(scenario: Scenario, window: tuple[float, float], job: Job) -> dict:
+    """One reference run; the CSV row of it."""
+    start = time.perf_counter()
+    sc = scenario.with_rule(job.rule).replace(
+        trigger={"c0": job.c0, "c1": job.c1, "alpha": job.alpha}, run={"seed": job.seed})
+    summary, trace = simulate(sc)
+    err = consensus_error(trace.x)
+    return {"rule": job.rule, "c0": job.c0, "c1": job.c1, "alpha": job.alpha, "seed": job.seed,
+            "events": summary["events_total"], "rms_error": window_rms(err, sc.run.h, window),
+            "final_error": float(err[-1]), "seconds": time.perf_counter() - start}
+
+
+_WORKER: tuple[Scenario, tuple[float, float]] | None = None
+
+
+def _init_worker(scenario: Scenario, window: tuple[float, float]) -> None:
+    global _WORKER
+    _WORKER = (scenario, window)
+
+
+def _work(job: Job) -> dict:
+    assert _WORKER is not None
+    return run_job(*_WORKER, job)
+
+
+def execute(sweep: Sweep, processes: int | None = None, progress: bool | None = None) -> list[dict]:
+    """Every run of ``sweep`` on ``processes`` worker processes (all cores by default);
+    a progress bar when stderr is a terminal. Rows come back in job order."""
+    jobs = sweep.jobs()
+    processes = processes or len(os.sched_getaffinity(0))
+    show = sys.stderr.isatty() if progress is None else progress
+    if processes == 1:
+        results = (run_job(sweep.scenario, sweep.window, j) for j in jobs)
+        return _collect(results, len(jobs), show)
+    # forkserver, not fork: a fork of a process that holds Zenoh's threads (the test process,
+    # a supervisor) can inherit a lock held by one of them and hang for ever
+    ctx = multiprocessing.get_context("forkserver")
+    with ctx.Pool(processes, _init_worker, (sweep.scenario, sweep.window)) as pool:
+        rows = _collect(pool.imap_unordered(_work, jobs), len(jobs), show)
+    order = {j: k for k, j in enumerate(jobs)}
+    return sorted(rows, key=lambda r: order[Job(r["rule"], r["c0"], r["c1"], r["alpha"], r["seed"])])
+
+
+def _collect(results: Iterator[dict], total: int, show: bool) -> list[dict]:
+    if not show:
+        return list(results)
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    rows = []
+    with Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TimeRemainingColumn(), console=Console(stderr=True)) as bar:
+        task = bar.add_task("runs", total=total)
+        for row in results:
+            rows.append(row)
+            bar.advance(task)
+    return rows
+
+
+def write_csv(rows: Sequence[Mapping], path: Path) -> Path:
+    """Every run, one line each (``FIELDS``)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r[k] for k in FIELDS})
+    return path
+
+
+def read_csv(path: Path) -> list[dict]:
+    """Rows written by :func:`write_csv`."""
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def write_outputs(sweep: Sweep, rows: Sequence[Mapping], out: Path, levels: Sequence[float],
+                  baseline: str, seconds: float) -> str:
+    """``runs.csv``, ``pareto.png`` (every rule), ``pareto-<rule>.png``, ``table.md``;
+    returns the table's Markdown."""
+    sc = sweep.scenario
+    write_csv(rows, out / "runs.csv")
+    pts = pareto.points(rows)
+    where = (f"`{sc.name}`, sigma = {sc.run.sigma:g}, T = {sc.run.T:g} s, h = {sc.run.h:g} s, "
+             f"seeds {_span(sweep.seeds)}")
+    pareto.figure(pts, out / "pareto.png", f"{sc.name}: events against error", levels)
+    for rule in sweep.rules:
+        if rule != pareto.FLOOR_RULE:
+            pareto.figure(pts, out / f"pareto-{rule}.png", f"{sc.name}: {rule}", levels, [rule])
+    floor = pareto.noise_floor(pts)
+    text = (f"Sweep of {where}; c0 in {list(sweep.c0)}, c1 in {list(sweep.c1)}, alpha in "
+            f"{list(sweep.alpha)}; {len(rows)} runs in {seconds:.0f} s.\n\n"
+            f"Error: RMS of `||delta(t)||` over t in [{sweep.window[0]:g}, {sweep.window[1]:g}] s, "
+            f"pooled over the seeds; noise floor (`periodic`) {floor:.4g}. Events after t = 0, "
+            f"mean over the seeds, read off each rule's Pareto envelope over the grid (log-linear "
+            f"interpolation); ratio = `{baseline}` / rule.\n\n" + pareto.table(pts, levels, baseline))
+    (out / "table.md").write_text(text)
+    return text
+
+
+def _span(seeds: Sequence[int]) -> str:
+    s = list(seeds)
+    return f"{s[0]}-{s[-1]}" if s == list(range(s[0], s[-1] + 1)) and len(s) > 1 else ",".join(map(str, s))
+
+
+# ---- command line -----------------------------------------------------------------------
+def parse_floats(text: str, flag: str, positive: bool = False) -> tuple[float, ...]:
+    """``"0.0025,0.005"`` as floats; each finite and >= 0 (> 0 when ``positive``)."""
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise SweepError(f"{flag}: expected comma-separated numbers, found {text!r}") from None
+    if not vals or any(not np.isfinite(v) or v < 0 or (positive and v == 0) for v in vals):
+        raise SweepError(f"{flag}: expected comma-separated numbers {'> 0' if positive else '>= 0'}, "
+                         f"found {text!r}")
+    return vals
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``"0-19"``, ``"0,3,7"`` or a mix of both."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            a, _, b = part.strip().partition("-")
+            seeds += range(int(a), int(b) + 1) if b else [int(a)]
+    except ValueError:
+        raise SweepError(f"--seeds: expected a range like 0-19 or a list like 0,3,7, found {text!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise SweepError(f"--seeds: expected distinct seeds >= 0, found {text!r}")
+    return tuple(seeds)
+
+
+def parse_rules(text: str) -> tuple[str, ...]:
+    rules = tuple(r.strip() for r in text.split(",") if r.strip())
+    bad = [r for r in rules if r not in RULES]
+    if not rules or bad:
+        raise SweepError(f"--rules: expected comma-separated rules of {list(RULES)}, found {text!r}")
+    return rules
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The flags of ``etcnet sweep``."""
+    p.add_argument("scenario")
+    p.add_argument("--rules", default=",".join(DEFAULT_RULES),
+                   help="comma-separated rules (periodic is always run, for the noise floor)")
+    p.add_argument("--c0", default=",".join(map(str, DEFAULT_C0)), help="threshold floors to sweep")
+    p.add_argument("--c1", help="threshold amplitudes (default: the scenario's)")
+    p.add_argument("--alpha", help="threshold decay rates (default: the scenario's)")
+    p.add_argument("--seeds", default="0-19", help="disturbance seeds, e.g. 0-19 or 0,3,7")
+    p.add_argument("--sigma", type=float, help="disturbance intensity (default: the scenario's)")
+    p.add_argument("--T", type=float, help="horizon in s (default: the scenario's)")
+    p.add_argument("--window", help="error window 'a,b' in s (default: the second half, T/2,T)")
+    p.add_argument("--levels", default=",".join(map(str, DEFAULT_LEVELS)),
+                   help="matched error levels, multiples of the noise floor")
+    p.add_argument("--baseline", default="zero-input", help="rule the ratios are taken against")
+    p.add_argument("--jobs", type=int, help="worker processes (default: every core)")
+    p.add_argument("--out", help="output folder (default runs/<time>-sweep-<scenario>)")
+
+
+def sweep_from_args(args: argparse.Namespace) -> Sweep:
+    """The :class:`Sweep` the flags describe, each checked and named when wrong."""
+    if args.sigma is not None and not (np.isfinite(args.sigma) and args.sigma >= 0):
+        raise SweepError(f"--sigma: expected a disturbance intensity >= 0, found {args.sigma:g}")
+    if args.T is not None and not (np.isfinite(args.T) and args.T > 0):
+        raise SweepError(f"--T: expected a horizon > 0 s, found {args.T:g}")
+    over = {k: v for k, v in (("sigma", args.sigma), ("T", args.T)) if v is not None}
+    sc = resolve_gain(scenario_from_args(args.scenario, overrides={"run": over} if over else None))
+    if over and abs(sc.run.steps * sc.run.h - sc.run.T) > 1e-9 * sc.run.T:
+        raise SweepError(f"--T: expected a whole number of steps h = {sc.run.h:g}, found {sc.run.T:g}")
+    T = sc.run.T
+    window = parse_floats(args.window, "--window") if args.window else (T / 2, T)
+    if len(window) != 2 or not 0 <= window[0] < window[1] <= T + 1e-9:
+        raise SweepError(f"--window: expected 'a,b' with 0 <= a < b <= T = {T:g}, found {args.window!r}")
+    tr = sc.trigger
+    return Sweep(sc, parse_rules(args.rules), parse_floats(args.c0, "--c0"),
+                 parse_floats(args.c1, "--c1", True) if args.c1 else (tr.c1,),
+                 parse_floats(args.alpha, "--alpha", True) if args.alpha else (tr.alpha,),
+                 parse_seeds(args.seeds), (float(window[0]), float(window[1])))
+
+
+def main(args: argparse.Namespace) -> int:
+    sweep = sweep_from_args(args)
+    levels = parse_floats(args.levels, "--levels", True)
+    if args.baseline not in sweep.rules or args.baseline == pareto.FLOOR_RULE:
+        raise SweepError(f"--baseline: expected one of --rules {list(sweep.rules)} other than "
+                         f"periodic, found {args.baseline!r}")
+    if args.jobs is not None and args.jobs < 1:
+        raise SweepError(f"--jobs: expected a number of processes >= 1, found {args.jobs}")
+    out = Path(args.out) if args.out else Path("runs") / (
+        time.strftime("%Y%m%d-%H%M%S") + f"-sweep-{sweep.scenario.name}")
+    start = time.perf_counter()
+    rows = execute(sweep, args.jobs)
+    text = write_outputs(sweep, rows, out, levels, args.baseline, time.perf_counter() - start)
+    print(text)
+    print(f"wrote {out / 'runs.csv'}, {out / 'table.md'}, {out / 'pareto.png'}")
+    return 0

@@ -1,0 +1,56 @@
+"""``etcnet router``: a Zenoh session in router mode (no ``zenohd`` needed)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+from pathlib import Path
+
+from transport.settings import tls
+from supervisor.run.credentials import Secrets, load_secrets, make_secrets
+from transport.config import make_config
+from transport.session import open_session, quiet_logs
+from transport.supervisor_link import RouterPresence
+
+DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
+
+
+def secrets_for(folder: Path, agents: int | None) -> Secrets:
+    """The credentials in ``folder``, made for ``agents`` agents if there are none yet."""
+    if agents is None:
+        return load_secrets(folder)
+    return make_secrets(folder, agents)
+
+
+def main(args: argparse.Namespace) -> int:
+    """Route until SIGTERM or SIGINT; agents and supervisors connect with ``-e``."""
+    listen = args.listen or [DEFAULT_LISTEN]
+    extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
+    if args.secure:
+        found = secrets_for(Path(args.secure), args.agents)
+        extra += found.router_settings()
+        print(f"etcnet router: {found.N} agent users and the supervisor's in {found.folder}; "
+              "access control on", flush=True)
+    # -e joins other routers: agents on either side reach each other through both
+    conf = make_config("router", args.connect, listen, args.config, args.cfg, extra)
+    done = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: done.set())
+    quiet_logs()
+    with open_session(conf, [], print) as session:
+        run = args.exit_after_run
+        presence = RouterPresence(session, run, lambda: _exit(run, done))
+        peers = f"; connected to {', '.join(args.connect)}" if args.connect else ""
+        print(f"etcnet router: listening on {', '.join(listen)}{peers}", flush=True)
+        done.wait()
+        presence.close()
+    print("etcnet router: stopped", flush=True)
+    return 0
+
+
+def _exit(run: str, done: threading.Event) -> None:
+    """The supervisor decides when a run is over; a router that serves that one run (a compose
+    service) ends with it, so every container of the run exits by itself."""
+    print(f"etcnet router: the supervisor of run {run} is gone; exiting", flush=True)
+    done.set()

@@ -1,0 +1,123 @@
+"""``etcnet replay RUN``: a finished run again, from its folder or its ``run.mcap``.
+
+The dashboard is played from ``telemetry.jsonl`` at a chosen speed (sim seconds per wall second;
+0: as fast as it can), optionally into Foxglove live, then the report, figures, ``summary.json``
+and ``run.mcap`` are made again from the agents' summaries by the same code as ``etcnet run``
+(``write_outputs``), into a new folder (default ``RUN/replay``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from protocol.errors import EtcnetError
+from supervisor.view.dashboard import Dashboard, View
+from supervisor.view.foxglove_live import LiveServer
+from supervisor.runfolder.files import fresh_folder
+from supervisor.runfolder.recorder import Recorder
+from supervisor.runfolder.mcap_file import attachments, messages
+from supervisor.runfolder.reader import FILES, SCENARIO_FILE, RunFolder, load_run
+from supervisor.runfolder.topics import Message
+
+REPLAY_LOG = "replay.log"
+
+
+def main(args: argparse.Namespace) -> int:
+    src = Path(args.run)
+    # read what to replay before anything is written
+    run = None
+    if src.is_dir():
+        run = load_run(src)
+        files = {name: (src / name).read_bytes() for name in FILES if (src / name).exists()}
+    elif src.is_file():
+        files = attachments(src)
+    else:
+        raise EtcnetError(f"RUN {src}: expected a run folder or its run.mcap, found nothing there")
+    base = src if src.is_dir() else src.parent
+    out = fresh_folder(Path(args.out) if args.out else base / "replay", args.overwrite)
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+    # a folder was read above; an MCAP's attachments are read where they were written
+    run = replace(run, path=out) if run is not None else load_run(out)
+    rec = Recorder(out, log_name=REPLAY_LOG)
+    live = None
+    try:
+        if args.foxglove is not None:
+            live = LiveServer(View(run.scenario.N, run.h, run.scenario.run.T), args.foxglove)
+            print(f"foxglove: serving ws://127.0.0.1:{live.port}", flush=True)
+        play(run, args.speed, rec, live)
+        net = rerender(run, rec)
+    finally:
+        if live is not None:
+            live.close()
+        rec.close()
+    print(f"wrote {out / 'report.md'}: events {net['events_total']}, final consensus error "
+          f"{net['consensus_error_final']}, settle time {net.get('settle_time')}")
+    return 0
+
+
+def play(run: RunFolder, speed: float, rec: Recorder, live: LiveServer | None) -> None:
+    """The dashboard (and the Foxglove messages) of ``run`` in sim-time order, paced by ``speed``."""
+    sc = run.scenario
+    wall = [run.wall_at(0)]
+    view = live.view if live is not None else View(sc.N, run.h, sc.run.T)
+    view.clock = lambda: wall[0]  # the run's own wall time, not the replay's
+    view.alive.update(range(1, sc.N + 1))
+    timeline: list[tuple[int, int, Message | dict]] = [
+        (round(r["step"] * run.h * 1e9), 0, r) for r in run.telemetry]
+    if live is not None:
+        timeline += [(m.log_time, 1, m) for m in messages(run)]
+    timeline.sort(key=lambda item: item[:2])
+    began, next_line = time.monotonic(), 0.0
+    every = max(speed, 1.0)  # a line per second of sim time, or per wall second when paced
+    with Dashboard(view) as dash:
+        for ns, kind, item in timeline:
+            t = ns / 1e9
+            if speed > 0:
+                time.sleep(max(0.0, began + t / speed - time.monotonic()))
+            if kind == 0:
+                wall[0] = item.get("wall", run.wall_at(item["step"]))
+                view.update(item["agent"], item)
+            else:
+                live.send(item)
+            if t >= next_line:
+                rec.dashboard(dash.refresh())
+                next_line = t + every
+        view.alive -= set(run.summary.get("agents_lost", []))
+        rec.dashboard(dash.refresh())
+
+
+def rerender(run: RunFolder, rec: Recorder) -> dict:
+    """Summary, figures, report and ``run.mcap`` again, with the code of ``etcnet run``."""
+    from supervisor.runfolder.report import write_outputs
+    from supervisor.run.lifecycle import Fleet, Restart
+    from supervisor.run.network_run import Progress, RunOptions
+
+    s = run.summary
+    # how the run ended, as it ended (run folders from before the ending keys: complete or
+    # interrupted)
+    ending = s.get("ending", "interrupted" if s.get("interrupted") else "complete")
+    t0, scale = s.get("t0"), s["scale"]
+    # restarts as the run saw them, relative to the death
+    restarts = []
+    for r in s["restarts"]:
+        died = (t0 or 0.0) + r["died_sim"] / scale
+        after = [None if r[k] is None else died + r[k]
+                 for k in ("restarted_after_s", "back_after_s", "first_record_after_s")]
+        restarts.append(Restart(r["agent"], died, *after))
+    dead = [i + 1 for i, status in enumerate(s.get("agent_status", [])) if status == "died"]
+    fleet = Fleet.recorded(run.scenario.N, run.summaries, s["agents_lost"], dead,
+                           [[o["start"], o["end"]] for o in s["router_outages"]], restarts)
+    p = Progress(fleet, t0=t0, ending=ending, signal=s.get("signal"),
+                 ending_detail=s.get("ending_detail") or s.get("refused"),
+                 clocks={int(k): v for k, v in s["clocks"].items()})
+    for r in run.events:
+        if r["step"] > 0:
+            p.events_seen.setdefault(r["agent"], []).append(r["step"])
+    opts = RunOptions(str(run.path / SCENARIO_FILE), run.path, s["scale"], run_id=s["run_id"])
+    # log.txt is the run's: its stamps count from the run's recorder, not this one
+    rec.wall_start = s.get("log_wall0") or rec.wall_start
+    return write_outputs(run.scenario, opts, p, s["rejected_at_supervisor"], rec)

@@ -1,0 +1,129 @@
+"""Everything a supervisor (or a read-only watcher) declares on its Zenoh session.
+
+``supervisor/run/network_run.py`` and ``supervisor/view/watcher.py`` know only these methods and the items their
+queue receives; every callback here only converts and queues (one session thread runs them
+all), so the supervisor blocks on one queue with a timeout up to its next deadline.
+
+Items put on the queue, as ``(tag, key, data)``:
+
+- ``live``: an agent's liveliness token, ``data`` True on PUT, False on DELETE;
+- ``supervisor``: the run's supervisor token (a watcher only), same data;
+- ``router``: an ``etcnet router`` token (a client supervisor only), same data;
+- ``status`` and ``event``: an agent's message, ``data`` the payload bytes.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import zenoh
+
+from protocol.wire import keys
+from transport.samples import PUT
+from transport.samples import liveliness as _liveliness
+from transport.samples import payload as _payload
+
+Put = Callable[[tuple[str, str, Any]], None]
+CLOCK_TIMEOUT_S = 2.0
+
+
+def _to(put: Put, tag: str,
+        convert: Callable[[zenoh.Sample], Any]) -> Callable[[zenoh.Sample], None]:
+    return lambda sample: put((tag, str(sample.key_expr), convert(sample)))
+
+
+def _kind(sample: zenoh.Sample) -> bool:
+    return _liveliness(sample)[1]
+
+
+class Listener:
+    """Subscribers on run ``run``: agents' tokens, status and event keys (and, with
+    ``supervisor``, the supervisor's token). Declares no publisher, queryable or token."""
+
+    def __init__(self, session: zenoh.Session, run: str, put: Put,
+                 supervisor: bool = False) -> None:
+        live = session.liveliness()
+        self.decl: list[Any] = [
+            live.declare_subscriber(keys.all_agents(run, "alive"), _to(put, "live", _kind),
+                                    history=True),
+            session.declare_subscriber(keys.all_agents(run, "status"),
+                                       _to(put, "status", _payload)),
+            session.declare_subscriber(keys.all_agents(run, "event"), _to(put, "event", _payload)),
+        ]
+        if supervisor:
+            self.decl.append(live.declare_subscriber(keys.supervisor_alive(run),
+                                                     _to(put, "supervisor", _kind), history=True))
+
+    def close(self) -> None:
+        """Undeclare everything (ZENOH-NOTES: a declared callback hangs the exit)."""
+        for obj in reversed(self.decl):
+            obj.undeclare()
+        self.decl = []
+
+
+class SupervisorLink(Listener):
+    """A supervisor's session: the listener, the control publisher, the clock queries, the
+    supervisor's token and (``client``) the routers' tokens.
+
+    Parameters
+    ----------
+    client : bool
+        The session is a client of a router: its outages matter (:meth:`router_up`).
+    """
+
+    def __init__(self, session: zenoh.Session, run: str, put: Put, client: bool) -> None:
+        super().__init__(session, run, put)
+        self.s, self.run, self.client = session, run, client
+        if client:
+            # an etcnet router's token goes when our link to it does: a wake-up at once
+            self.decl.append(session.liveliness().declare_subscriber(
+                keys.router_alive(), _to(put, "router", _kind), history=True))
+        self.control = zenoh.KeyExpr(keys.control_key(run))  # put on the session (samples.PUT)
+        # the token comes last: agents that see it can be sure we listen
+        self.decl.append(session.liveliness().declare_token(keys.supervisor_alive(run)))
+
+    def publish(self, payload: bytes) -> None:
+        """Put one control message (reliable, congestion control BLOCK)."""
+        self.s.put(self.control, payload, **PUT)
+
+    def clock_replies(self, agent: int,
+                      timeout: float = CLOCK_TIMEOUT_S) -> list[tuple[float, bytes]]:
+        """Query ``agent``'s clock once: ``(receipt wall time, payload)`` of each reply."""
+        out = []
+        for reply in self.s.get(keys.agent_key(self.run, agent, "clock"), timeout=timeout):
+            t4 = time.time()
+            if reply.ok is not None:
+                out.append((t4, reply.ok.payload.to_bytes()))
+        return out
+
+    def router_up(self) -> bool:
+        """A router is connected (always True when this session is the router)."""
+        return not self.client or bool(list(self.s.info.routers_zid()))
+
+
+class RouterPresence:
+    """An ``etcnet router``'s token and, with ``run``, a watch on that run's supervisor.
+
+    Parameters
+    ----------
+    run : str or None
+        Call ``gone()`` once the supervisor of ``run`` has come and gone (its token deleted).
+    """
+
+    def __init__(self, session: zenoh.Session, run: str | None, gone: Callable[[], None]) -> None:
+        self.decl: list[Any] = [session.liveliness().declare_token(keys.router_alive())]
+        if run is not None:
+            seen = [False]
+
+            def on_sample(sample: zenoh.Sample) -> None:
+                if _kind(sample):
+                    seen[0] = True
+                elif seen[0]:
+                    gone()
+            self.decl.append(session.liveliness().declare_subscriber(
+                keys.supervisor_alive(run), on_sample, history=True))
+
+    def close(self) -> None:
+        for obj in reversed(self.decl):
+            obj.undeclare()
