@@ -16,7 +16,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from tests.conftest import REPO, wait_for
+from tests.lib.runs import REPO, wait_for
 
 BASE_TAG = "etcnet-base:bookworm"
 IMAGE = "etcnet-ci:latest"

@@ -12,7 +12,7 @@ from protocol.wire import keys
 from protocol.wire.messages import Event, encode
 from transport.config import free_port, make_config
 from protocol.wire.messages import CONTROL_KINDS
-from tests.conftest import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, wait_for
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, wait_for
 from tests.lib.wire_samples import bad_data, envelope, valid_bodies
 
 pytestmark = pytest.mark.slow

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from tests.conftest import SCENARIOS, etcnet
+from tests.lib.runs import SCENARIOS, etcnet
 
 PAPER = (SCENARIOS / "paper.toml").read_text()
 

@@ -10,7 +10,7 @@ from collections import Counter
 
 import pytest
 
-from tests.conftest import REPO, SCENARIOS, etcnet, lines
+from tests.lib.runs import REPO, SCENARIOS, etcnet, lines
 
 pytestmark = pytest.mark.slow
 

@@ -8,7 +8,7 @@ import zenoh
 
 from transport.settings import tls
 from transport.config import free_port, make_config
-from tests.conftest import wait_for
+from tests.lib.runs import wait_for
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")
 

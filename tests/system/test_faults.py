@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, jsonl_has,
+from tests.lib.runs import (LIMITS, REPO, SCENARIOS, agent_pids, assert_gone, jsonl_has,
                             telemetry_past, wait_for)
 
 pytestmark = pytest.mark.slow

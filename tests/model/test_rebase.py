@@ -8,8 +8,8 @@ from protocol.matrices import block_of
 from protocol.model import Model
 from protocol.reference import simulate
 from protocol.scenario import load
-from tests.conftest import SCENARIOS
-from tests.test_core import _fake, _receiver, _run
+from tests.lib.runs import SCENARIOS
+from tests.model.test_core import _fake, _receiver, _run
 
 REBASE = "predictor-rebase"
 

@@ -10,7 +10,7 @@ import subprocess
 
 import pytest
 
-from tests.conftest import assert_equal_to_reference, assert_gone
+from tests.lib.runs import assert_equal_to_reference, assert_gone
 from supervisor.run.credentials import make_secrets
 from devkit.netns import HOSTS, ROUTER_PORT, Namespaces, run_across
 

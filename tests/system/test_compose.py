@@ -12,7 +12,7 @@ import yaml
 from agent.__main__ import parse as parse_agent
 from protocol.scenario import load
 from supervisor.cli.main import parser as supervisor_parser
-from tests.conftest import REPO
+from tests.lib.runs import REPO
 
 ROUTER_PORT = "7447"
 VARIABLE = re.compile(r"\$\{(\w+):-([^}]*)\}")

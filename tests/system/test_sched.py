@@ -14,7 +14,7 @@ import pytest
 from agent.driver import drive
 from agent.phase import Phase
 from transport import sched
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def policies() -> set[int]:

@@ -17,7 +17,7 @@ import pytest
 import zenoh
 
 # the listener knows only docs/wire.md and the scenario file: no etcnet module, not even conftest
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "scenarios"
 
 # docs/wire.md section 3

@@ -10,7 +10,7 @@ from protocol.reference import consensus_error, simulate
 from protocol.scenario import load
 from supervisor.analysis import pareto
 from supervisor.analysis.sweeps import Job, Sweep, execute, parse_seeds, run_job, window_rms
-from tests.conftest import SCENARIOS, etcnet
+from tests.lib.runs import SCENARIOS, etcnet
 
 
 def _pt(rule, c0, events, err):

@@ -8,7 +8,7 @@ import zenoh
 
 from protocol.wire import keys
 from transport.config import free_port, make_config
-from tests.conftest import REPO
+from tests.lib.runs import REPO
 
 pytestmark = pytest.mark.slow
 

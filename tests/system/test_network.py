@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from tests.conftest import (LIMITS, REPO, SCENARIOS, agent_pids, assert_equal_to_reference, assert_gone,
+from tests.lib.runs import (LIMITS, REPO, SCENARIOS, agent_pids, assert_equal_to_reference, assert_gone,
                             etcnet, jsonl_has, lines, telemetry_past, wait_for)
 
 pytestmark = pytest.mark.slow

@@ -9,7 +9,7 @@ import pytest
 from protocol.fingerprint import fingerprint
 from protocol.scenario import load
 from transport.config import free_port
-from tests.conftest import LIMITS, REPO, SCENARIOS, jsonl_has, wait_for
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, jsonl_has, wait_for
 
 pytestmark = pytest.mark.slow
 PAPER = SCENARIOS / "paper.toml"

@@ -1,6 +1,6 @@
 """What checkpointing costs an agent, beside the step it has to fit in.
 
-Usage: python bench/checkpoint.py [--scale 4]
+Usage: python bench/checkpoint_write.py [--scale 4]
 
 Runs the paper's example with ``etcnet run --restart`` (every agent checkpoints every 20
 steps and before each record it sends) and, in the same invocation, without it; prints the

@@ -12,7 +12,7 @@ from markdown_it import MarkdownIt
 
 from devkit.graphs import random_scenario_text
 from supervisor.runfolder.files import fresh_folder
-from tests.conftest import REPO, SCENARIOS, etcnet
+from tests.lib.runs import REPO, SCENARIOS, etcnet
 
 
 def _tables(markdown: str) -> list[list[list[str]]]:

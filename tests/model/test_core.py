@@ -11,7 +11,7 @@ from protocol.matrices import block_of
 from protocol.model import Model
 from protocol.reference import consensus_error, run_handshake, simulate
 from protocol.scenario import load
-from tests.conftest import SCENARIOS, random_graph
+from tests.lib.runs import SCENARIOS, random_graph
 
 
 def _with_graph(sc, adj, x0):

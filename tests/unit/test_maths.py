@@ -8,7 +8,7 @@ from scipy.linalg import expm, solve_continuous_are
 from protocol.design import design_gain, stabilizable, spanning_tree_roots
 from protocol.matrices import (closed_loop_eigs, m_matrix, nonzero_laplacian_eigs, omega, others,
                                pi_matrix, selector, zoh)
-from tests.conftest import random_graph
+from tests.lib.runs import random_graph
 
 
 def _same_spectrum(a: np.ndarray, b: np.ndarray, tol: float = 1e-7) -> None:
@@ -125,7 +125,7 @@ def _network_model(rule: str, seed: int = 13):
 
     from protocol.model import Model
     from protocol.scenario import GraphSpec, load
-    from tests.conftest import SCENARIOS
+    from tests.lib.runs import SCENARIOS
 
     rng = np.random.default_rng(seed)
     sc = load(SCENARIOS / "paper.toml").with_rule(rule)

@@ -12,7 +12,7 @@ import zenoh
 from protocol.wire import keys
 from transport.config import free_port, make_config
 from transport.liveliness import live_tokens
-from tests.conftest import LIMITS, REPO, SCENARIOS, wait_for
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, wait_for
 
 PAPER = str(SCENARIOS / "paper.toml")
 LIVE_RUN = "live-run-1"

@@ -13,7 +13,7 @@ import pytest
 
 from transport.settings import agent_user
 from supervisor.run.credentials import make_secrets
-from tests.conftest import LIMITS, REPO, SCENARIOS, agent_pids, assert_gone
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, agent_pids, assert_gone
 
 pytestmark = pytest.mark.slow
 PAPER = str(SCENARIOS / "paper.toml")

@@ -16,7 +16,7 @@ import protocol.model
 from protocol.model import Model, prebuild
 from protocol.reference import simulate
 from supervisor.run.launcher import LAUNCHERS, Launcher
-from tests.conftest import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, assert_gone, etcnet, wait_for
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, assert_gone, etcnet, wait_for
 
 PAPER = str(SCENARIOS / "paper.toml")
 # no router listens here: an agent waits in zenoh.open (its SIGTERM handler not yet installed)

@@ -15,7 +15,7 @@ import pytest
 
 from protocol.reference import simulate
 from protocol.scenario import load
-from tests.conftest import SCENARIOS, telemetry_past, wait_for
+from tests.lib.runs import SCENARIOS, telemetry_past, wait_for
 from tests.lib.dockerenv import Docker, DockerUnavailable, Project, docker_processes
 
 pytestmark = [pytest.mark.slow, pytest.mark.docker]

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from transport.config import free_port
-from tests.conftest import REPO, SCENARIOS, assert_gone
+from tests.lib.runs import REPO, SCENARIOS, assert_gone
 
 pytestmark = pytest.mark.slow
 
