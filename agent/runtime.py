@@ -20,11 +20,12 @@ import numpy as np
 from agent import checkpoint, restore
 from agent.stepclock import SYSTEM, Clock, RealTimeClock
 from agent.inbound import Item
-from agent.logbook import Logbook, summary, telemetry
+from agent.reports import summary, telemetry
 from agent.options import CHECKPOINT_EVERY, MATCH_TIMEOUT_S, AgentOptions
 from agent.phase import AWAITS, HANDSHAKE_AGAIN, Phase
 from agent.publishing import Publisher
 from agent.refetch import Refetcher
+from agent.state import AgentState, Field, Logbook
 from agent.presence import Watch
 from protocol.wire.bodies import ClockReply, Ready
 from protocol.core import AgentCore
@@ -95,25 +96,18 @@ class AgentRuntime:
         self.sc, self.opts, self.clk = scenario, opts, clock
         self.id, self.run = opts.agent_id, opts.run
         self.say = say or (lambda line: print(f"etcnet agent {self.id}: {line}", flush=True))
-        self.model = Model(scenario)
-        self.core = AgentCore(self.model, self.id)
-        self.inbox = Inbox(Expect(self.run, None, self.model.n, self.model.theta_size, self.model.N,
-                                  scenario.run.steps, self.now))
-        self.hash = self.model.hash
+        model = Model(scenario)
+        core = AgentCore(model, self.id)
+        inbox = Inbox(Expect(self.run, None, model.n, model.theta_size, model.N,
+                             scenario.run.steps, self.now))
+        self.hash = model.hash
         self.phase = Phase.RESTORING if opts.restore else Phase.HANDSHAKE
         self.due: float | None = None  # monotonic deadline of the phase (step, grace, timeout)
         self.gone: float | None = None  # when the supervisor will have been gone its grace
-        self.stopping = self.supervisor_lost = self.matched = False
-        self.neighbours = [j + 1 for j in self.core.in_nb]
-        self.missing_initial = set(self.neighbours)
-        self.watch = Watch(self.neighbours, clock.monotonic)
-        self.refetch = Refetcher(lambda j, first: self.link.fetch(j, first), clock.monotonic)
-        self.book = Logbook(scenario.run.steps, self.core)
-        self.clock: RealTimeClock | None = None
-        self.clock_before: dict = {"overruns": 0, "max_lag": 0.0, "overrun_steps": []}
-        self.ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
+        self.stopping = self.matched = False
+        self.neighbours = [j + 1 for j in core.in_nb]
+        ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
             checkpoint.path_for(Path(opts.checkpoint_dir), self.id))
-        self.t0 = self.scale = 0.0
         self.S = scenario.run.steps
         self.telemetry_every = opts.telemetry_every
         self.telemetry_lag = 0
@@ -128,7 +122,17 @@ class AgentRuntime:
         self.restored_from = 0  # the step of the checkpoint a restored agent resumed from
         # the link's callbacks only queue; the driver hands each item to take()
         self.link = connect(put, self._clock_reply, self.neighbours)
-        self.out = Publisher(self.link, self.run, self.id, clock.time, self._checkpoint_before_send)
+        self.state = AgentState(
+            self.id, self.run, model, self.S, core, inbox, Logbook(self.S, core),
+            Publisher(self.link, self.run, self.id, clock.time, self._checkpoint_before_send),
+            Refetcher(lambda j, first: self.link.fetch(j, first), clock.monotonic),
+            Watch(self.neighbours, clock.monotonic), ckpt,
+            missing_initial=set(self.neighbours))
+
+    # what reports and checkpoints are made of: fields of ``self.state`` (agent/state.py)
+    model, core, inbox, book, out = Field(), Field(), Field(), Field(), Field()
+    refetch, watch, ckpt, clock, clock_before = Field(), Field(), Field(), Field(), Field()
+    t0, scale, supervisor_lost, missing_initial = Field(), Field(), Field(), Field()
 
     # ---- what drives it -----------------------------------------------------------
     def begin(self) -> None:
@@ -227,7 +231,7 @@ class AgentRuntime:
             return
         if self.ckpt is not None:
             self.ckpt.flush()
-        self.out.status(summary(self))
+        self.out.status(summary(self.state))
         self.say(f"stopped at step {self.core.s}; summary sent"
                  + (" (the supervisor was gone)" if self.supervisor_lost else ""))
         if self.stopping:
@@ -336,7 +340,7 @@ class AgentRuntime:
             self.out.record(rec)
         self.book.step(core)
         if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
-            restore.snapshot(self, now=False)
+            restore.snapshot(self.state, now=False)
         self._telemetry(core.s - self.telemetry_lag)
         self._next_boundary(mono, wall)
 
@@ -352,10 +356,10 @@ class AgentRuntime:
         """The sample of step ``common`` if it is a telemetry step (sent ``telemetry_lag``
         steps after it)."""
         if common > 0 and common % self.telemetry_every == 0:
-            self.out.status(telemetry(self, common))
+            self.out.status(telemetry(self.state, common))
 
     def _restore(self) -> None:
-        self.restored_from = restore.load_into(self)
+        self.restored_from = restore.load_into(self.state, self.now())
         # a fresh session: publish only once the router has told it who subscribes
         self.matched = self.link.matching()
         if self.matched:
@@ -472,7 +476,7 @@ class AgentRuntime:
     def _checkpoint_before_send(self) -> None:
         if self.ckpt is not None and self.t0:
             # on disk before it is sent: a restarted agent must never reuse its sequence number
-            restore.snapshot(self, now=True)
+            restore.snapshot(self.state, now=True)
 
     def _refetch(self) -> None:
         # sequence numbers known lost, by in-neighbour (most steps: every set empty)
