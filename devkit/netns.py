@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import IO, Sequence
 
 from transport.settings import agent_user
-from supervisor.run.credentials import make_secrets
+from supervisor.credentials import make_secrets
 
 REPO = Path(__file__).resolve().parents[1]
 SUBNET = "10.231.7"

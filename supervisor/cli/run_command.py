@@ -19,13 +19,14 @@ from protocol.wire import keys
 from supervisor.run.launcher import LAUNCHERS
 from supervisor.view.foxglove_live import add_foxglove_flag, start_live
 from supervisor.runfolder.files import fresh_folder
-from supervisor.run.endings import ENDINGS, Signals
+from supervisor.run.endings import Signals
+from supervisor.runfolder.result import ENDINGS
 from transport.liveliness import live_tokens
 from transport.session import open_session, quiet_logs
 from transport.supervisor_link import SupervisorLink
 from supervisor.run.network_run import RunOptions, Supervisor
 from supervisor.scenarios import scenario_from_args
-from supervisor.run.credentials import Secrets, load_secrets, make_secrets
+from supervisor.credentials import Secrets, load_secrets, make_secrets
 from transport.config import free_port, make_config
 
 if TYPE_CHECKING:

@@ -1,34 +1,13 @@
-"""How a network run ended: one name, one exit code, one sentence for the report and stderr.
+"""How a run's phases end before their time: a signal, a start that cannot happen, an error.
 
-Every ending writes the run folder; ``summary.json`` carries ``ending``, ``signal`` (for an
-interrupted run), ``ending_detail`` and ``exit_code``.
+Each becomes one ending of ``supervisor/runfolder/result.py`` (``ENDINGS``): every ending still
+stops every agent and writes the run folder.
 """
 
 from __future__ import annotations
 
 import signal
-from dataclasses import dataclass
 from typing import Any, Callable
-
-
-@dataclass(frozen=True)
-class Ending:
-    """One way a run ends."""
-
-    name: str
-    code: int
-    text: str
-
-
-ENDINGS = {e.name: e for e in (
-    Ending("complete", 0, "Complete: every agent reached T and sent its summary"),
-    Ending("error", 1, "Ended by an unexpected error"),
-    Ending("refused", 3, "Start refused"),
-    Ending("lost", 4, "Reached T without every agent: agents lost or summaries missing"),
-    Ending("join_timeout", 5, "Not started: the agents did not all join in time"),
-    Ending("agent_died", 5, "Not started: an agent process exited before the start"),
-    Ending("interrupted", 130, "Interrupted"),
-)}
 
 
 class Interrupted(BaseException):
@@ -79,24 +58,6 @@ class Signals:
     def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
             signal.signal(sig, old)
-
-
-def exit_code(ending: str, signame: str | None) -> int:
-    """The documented exit code (README): 128 + the signal number for an interrupted run."""
-    if ending == "interrupted" and signame:
-        return 128 + signal.Signals[signame].value
-    return ENDINGS[ending].code
-
-
-def sentence(net: dict, steps: int) -> str:
-    """The report's line on how the run ended."""
-    e = ENDINGS[net["ending"]]
-    text = f"**{e.text}**"
-    if net["ending"] == "interrupted":
-        text += f" ({net.get('signal') or 'signal'}): partial run, up to step {net.get('final_step')} of {steps}"
-    if net.get("ending_detail"):
-        text += f": {net['ending_detail']}"
-    return text + f". Exit code {net['exit_code']}."
 
 
 def guarded(body: Callable[[], None], on_error: Callable[[str, str, BaseException], None]) -> None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+from typing import Callable
 
 # a liveliness DELETE is judged this long after it came, with the router's history meanwhile
 SETTLE_S = 0.25
@@ -126,21 +126,6 @@ class Fleet:
     def __post_init__(self) -> None:
         for a in range(1, self.N + 1):
             self.lives.setdefault(a, Life(a, State.EXPECTED, self.clock()))
-
-    @classmethod
-    def recorded(cls, N: int, summaries: dict[int, dict], lost: Iterable[int] = (),
-                 died: Iterable[int] = (), outages: Iterable[list[float | None]] = (),
-                 restarts: Iterable[Restart] = ()) -> "Fleet":
-        """The lifecycles a finished run ended with, read back from its run folder (replay)."""
-        fleet = cls(N, lambda: 0.0)
-        lost, died = set(lost), set(died)
-        for a, life in fleet.lives.items():
-            life.summary = summaries.get(a)
-            life.state = (State.LOST if a in lost else State.DIED if a in died else
-                          State.STOPPED if life.summary is not None else State.EXPECTED)
-            life.lost_at = 0.0 if a in lost else None
-        fleet.outages, fleet.restarts = [list(o) for o in outages], list(restarts)
-        return fleet
 
     # ---- events ---------------------------------------------------------------------
     def launched(self, agent: int) -> None:

@@ -33,7 +33,9 @@ from supervisor.run.restarts import Restarter
 from supervisor.run.launcher import Launcher
 from supervisor.run.lifecycle import GONE, Change, Fleet, State
 from supervisor.runfolder.recorder import Recorder
-from supervisor.run.credentials import Secrets
+from supervisor.runfolder.report import write_outputs
+from supervisor.runfolder.result import RunResult
+from supervisor.credentials import Secrets
 from transport.supervisor_link import SupervisorLink
 
 Item = tuple[str, str, Any]
@@ -134,9 +136,37 @@ class Supervisor:
             signals.disarm()
         guarded(self._stop, self._ended)
         self._judge()
-        from supervisor.runfolder.report import write_outputs
+        return write_outputs(self.result(), self.rec)
 
-        return write_outputs(self.sc, self.opts, self.p, self.inbox.rejected, self.rec)
+    def result(self) -> RunResult:
+        """What the run produced, for the run folder."""
+        p, fleet, N = self.p, self.fleet, self.sc.N
+        return RunResult(
+            self.sc, Path(self.opts.scenario_path), self.opts.out, self.run, self.opts.scale,
+            fleet.summaries(), [fleet.lives[i].state.value for i in range(1, N + 1)],
+            t0=p.t0, log_wall0=self.rec.wall_start, events_seen=p.events_seen,
+            agents_lost=sorted(fleet.lost()), outages=[(a, b) for a, b in fleet.outages],
+            restarts=self._restarts(), clocks=p.clocks, ending=p.ending, signal=p.signal,
+            ending_detail=p.ending_detail, rejected_at_supervisor=dict(self.inbox.rejected))
+
+    def _restarts(self) -> list[dict]:
+        """What the supervisor saw of each restart, with what the restarted agent said of it."""
+        out: list[dict] = []
+        summaries = self.fleet.summaries()
+        for r in self.fleet.restarts:
+            said = summaries.get(r.agent, {}).get("restarts", [])
+            nth = sum(1 for q in out if q["agent"] == r.agent)
+            # an agent that died again before its next checkpoint forgot that restart
+            resumed = said[nth] if nth < len(said) else {}
+            rel = {k: (getattr(r, k) - r.died) if getattr(r, k) is not None else None
+                   for k in ("respawned", "back", "first_record")}
+            died_sim = (r.died - (self.p.t0 or 0.0)) * self.opts.scale
+            out.append({"agent": r.agent, "died_sim": died_sim,
+                        "restarted_after_s": rel["respawned"], "back_after_s": rel["back"],
+                        "first_record_after_s": rel["first_record"],
+                        "checkpoint_step": resumed.get("checkpoint_step"),
+                        "resumed_step": resumed.get("resumed_step")})
+        return out
 
     def _phases(self) -> None:
         self._launch()

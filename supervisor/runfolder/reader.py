@@ -12,7 +12,7 @@ import numpy as np
 from protocol.errors import EtcnetError
 from protocol.reference import consensus_error
 from protocol.scenario import Scenario
-from supervisor.runfolder.report import common_states
+from supervisor.runfolder.result import RunResult, common_states, from_summary
 from supervisor.scenarios import scenario_from_args
 
 SCENARIO_FILE = "scenario.toml"  # the run's scenario, copied into the folder at the start
@@ -53,6 +53,11 @@ class RunFolder:
     def sim_at(self, wall: float) -> float:
         t0 = self.summary.get("t0")
         return 0.0 if t0 is None else (wall - t0) * self.summary["scale"]
+
+    def result(self) -> RunResult:
+        """What the run produced, as ``etcnet run`` had it when it wrote this folder."""
+        return from_summary(self.scenario, self.path / SCENARIO_FILE, self.path, self.summary,
+                            self.summaries, self.events)
 
     def consensus(self) -> tuple[np.ndarray, np.ndarray] | None:
         """``(t, ||delta(t)||)`` of every step up to the last one every agent reached."""

@@ -6,39 +6,22 @@ import csv
 import shutil
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from protocol.reference import SETTLE_LEVEL, consensus_error, settle_time, simulate, summarize
 from protocol.scenario import Scenario
 from supervisor.runfolder import figures
-from supervisor.view.dashboard import COLLAPSE_ABOVE
-from supervisor.run.endings import exit_code, sentence
-from supervisor.run.lifecycle import State
 from supervisor.runfolder.files import write_json
+from supervisor.runfolder.mcap_file import write_mcap
+from supervisor.runfolder.reader import SCENARIO_FILE
 from supervisor.runfolder.recorder import Recorder
-
-if TYPE_CHECKING:
-    from supervisor.run.network_run import Progress, RunOptions
+from supervisor.runfolder.result import COLLAPSE_ABOVE, RunResult, common_states, exit_code, sentence
 
 
-def common_states(sc: Scenario, summaries: dict[int, dict]) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(steps+1, N, n) plant states and (steps+1, N) ``||e_i||`` up to the last common step."""
-    if len(summaries) < sc.N:
-        return None, None
-    last = min(s["step"] for s in summaries.values())
-    x = np.stack([np.asarray(summaries[i]["x"]).reshape(-1, sc.n)[:last + 1]
-                  for i in range(1, sc.N + 1)], axis=1)
-    e = np.stack([np.asarray(summaries[i]["e"])[:last + 1] for i in range(1, sc.N + 1)], axis=1)
-    return x, e
-
-
-def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict, scale: float
-                    ) -> tuple[dict, np.ndarray | None, np.ndarray | None, list]:
+def network_summary(r: RunResult) -> tuple[dict, np.ndarray | None, np.ndarray | None, list]:
+    sc, sm = r.scenario, r.summaries
     ids = range(1, sc.N + 1)
-    sm = p.fleet.summaries()
-    steps = [sm[i]["event_steps"] if i in sm else sorted(p.events_seen.get(i, [])) for i in ids]
+    steps = r.event_steps()
     x, e = common_states(sc, sm)
     hs = sum(sm[i]["sent"]["handshake"] for i in sm)
     out = summarize(steps, sc.run.h, x[-1] if x is not None else np.full((sc.N, sc.n), np.nan), hs)
@@ -57,66 +40,35 @@ def network_summary(sc: Scenario, p: "Progress", sup_rejected: dict, scale: floa
         "bytes": [sm[i]["sent"]["event_bytes"] if i in sm else None for i in ids],
         "late_records": per("late"), "stale_records": per("stale"),
         "rejected": rejected, "rejected_per_agent": per("rejected", {}),
-        "rejected_at_supervisor": dict(sup_rejected),
+        "rejected_at_supervisor": dict(r.rejected_at_supervisor),
         "overruns": per("overruns"), "max_lag_s": per("max_lag"),
-        "agents_lost": sorted(p.fleet.lost()), "steps_done": per("step"),
-        "interrupted": p.ending == "interrupted", "final_step": int(x.shape[0] - 1) if x is not None else None,
-        "restarts": _restarts(p, scale),
-        "refused": p.ending_detail if p.ending == "refused" else None, "ending": p.ending, "signal": p.signal,
-        "ending_detail": p.ending_detail, "exit_code": exit_code(p.ending, p.signal),
-        "agent_status": [_status(sc, p, i) for i in ids],
-        "agent_lifecycle": [p.fleet.lives[i].state.value for i in ids],
+        "agents_lost": sorted(r.agents_lost), "steps_done": per("step"),
+        "interrupted": r.ending == "interrupted", "final_step": int(x.shape[0] - 1) if x is not None else None,
+        "restarts": list(r.restarts),
+        "refused": r.ending_detail if r.ending == "refused" else None, "ending": r.ending, "signal": r.signal,
+        "ending_detail": r.ending_detail, "exit_code": exit_code(r.ending, r.signal),
+        "agent_status": [r.status(i) for i in ids],
+        "agent_lifecycle": list(r.lifecycle),
         "router_outages": [{"start": a, "end": b, "seconds": None if b is None else b - a}
-                           for a, b in p.fleet.outages],
-        "clocks": {str(i): c for i, c in sorted(p.clocks.items())},
+                           for a, b in r.outages],
+        "clocks": {str(i): c for i, c in sorted(r.clocks.items())},
         "gaps": per("gaps", 0), "refetched": per("refetched", 0),
         "unrecovered": per("unrecovered", 0), "refetch_queries": per("queries", 0),
     })
     return out, x, e, steps
 
 
-def _status(sc: Scenario, p: "Progress", agent: int) -> str:
-    """From the agent's lifecycle: lost (liveliness gone without a summary), died (its process
-    exited before it joined), complete (summary at T), stopped (a summary before T: stopped on
-    purpose), missing (no summary, never seen to leave)."""
-    life = p.fleet.lives[agent]
-    if life.state in (State.LOST, State.DIED):
-        return life.state.value
-    if life.summary is None:
-        return "missing"
-    return "complete" if life.summary["step"] == sc.run.steps else "stopped"
-
-
-def _restarts(p: "Progress", scale: float) -> list[dict]:
-    """What the supervisor saw of each restart, with what the restarted agent said of it."""
-    out: list[dict] = []
-    summaries = p.fleet.summaries()
-    for r in p.fleet.restarts:
-        said = summaries.get(r.agent, {}).get("restarts", [])
-        nth = sum(1 for q in out if q["agent"] == r.agent)
-        # an agent that died again before its next checkpoint forgot that restart
-        resumed = said[nth] if nth < len(said) else {}
-        rel = {k: (getattr(r, k) - r.died) if getattr(r, k) is not None else None
-               for k in ("respawned", "back", "first_record")}
-        died_sim = (r.died - (p.t0 or 0.0)) * scale
-        out.append({"agent": r.agent, "died_sim": died_sim, "restarted_after_s": rel["respawned"],
-                    "back_after_s": rel["back"], "first_record_after_s": rel["first_record"],
-                    "checkpoint_step": resumed.get("checkpoint_step"),
-                    "resumed_step": resumed.get("resumed_step")})
-    return out
-
-
-def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected: dict,
-                  rec: Recorder) -> dict:
-    """Write ``summary.json``, figures and ``report.md``; return the summary."""
-    net, x, e, steps = network_summary(sc, p, sup_rejected, opts.scale)
+def write_outputs(r: RunResult, rec: Recorder) -> dict:
+    """Write ``summary.json``, figures, ``report.md`` and ``run.mcap``; return the summary."""
+    sc, folder = r.scenario, r.out
+    net, x, e, steps = network_summary(r)
     ref, trace = simulate(sc)
     net["reference"] = ref
-    net["scale"] = opts.scale
-    net["run_id"] = opts.run_id
+    net["scale"] = r.scale
+    net["run_id"] = r.run_id
     net["scenario"], net["rule"], net["init"] = sc.name, sc.trigger.rule, sc.init
     # the wall instants that put log lines and telemetry on the sim clock (run.mcap, replay)
-    net["t0"], net["log_wall0"] = p.t0, rec.wall_start
+    net["t0"], net["log_wall0"] = r.t0, r.log_wall0
     complete = x is not None and net["final_step"] == sc.run.steps
     if complete:
         net["events_equal_reference"] = net["events"] == ref["events"]
@@ -126,26 +78,24 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
         net["settle_level"] = SETTLE_LEVEL
         net["settle_time"] = settle_time(consensus_error(x), sc.run.h)
         net["settle_time_reference"] = settle_time(consensus_error(trace.x), sc.run.h)
-    write_json(net, opts.out / "summary.json")
-    write_agent_table(net, opts.out / AGENTS_CSV)
-    scenario_copy = opts.out / "scenario.toml"  # what replay and run.mcap re-read
+    write_json(net, folder / "summary.json")
+    write_agent_table(net, folder / AGENTS_CSV)
+    scenario_copy = folder / SCENARIO_FILE  # what replay and run.mcap re-read
     if not scenario_copy.exists():
-        shutil.copyfile(opts.scenario_path, scenario_copy)
-    figs = _figures(sc, opts, x, e, steps, trace) if x is not None else {}
-    (opts.out / "report.md").write_text(_report(sc, net, figs))
+        shutil.copyfile(r.scenario_path, scenario_copy)
+    figs = _figures(sc, folder, x, e, steps, trace) if x is not None else {}
+    (folder / "report.md").write_text(_report(sc, net, figs))
     many = sc.N > COLLAPSE_ABOVE  # totals only: a list of 100 counts is no log line
     rec.log(f"events {net['events_total'] if many else net['events']} (reference "
             f"{ref['events_total'] if many else ref['events']}); final consensus error "
             f"{net['consensus_error_final']} (reference {ref['consensus_error_final']:.6e}); "
             f"late {sum(v or 0 for v in net['late_records'])}, overruns "
             f"{sum(v or 0 for v in net['overruns'])}, lost {net['agents_lost']}")
-    _recording(opts.out, rec)
+    _recording(folder, rec)
     return net
 
 
 def _recording(out: Path, rec: Recorder) -> None:
-    from supervisor.runfolder.mcap_file import write_mcap  # it reads the folder back through this module
-
     try:
         began = time.perf_counter()
         path = write_mcap(out)
@@ -155,8 +105,8 @@ def _recording(out: Path, rec: Recorder) -> None:
         rec.log(f"run.mcap not written: {type(exc).__name__}: {exc}")
 
 
-def _figures(sc, opts, x, e, event_steps, trace) -> dict:
-    h, out = sc.run.h, opts.out
+def _figures(sc, out, x, e, event_steps, trace) -> dict:
+    h = sc.run.h
     t = np.arange(x.shape[0]) * h
     tr = sc.trigger
     thr = tr.c0 + tr.c1 * np.exp(-tr.alpha * t)

@@ -8,7 +8,7 @@ import threading
 from pathlib import Path
 
 from transport.settings import tls
-from supervisor.run.credentials import Secrets, load_secrets, make_secrets
+from supervisor.credentials import Secrets, load_secrets, make_secrets
 from transport.config import make_config
 from transport.session import open_session, quiet_logs
 from transport.supervisor_link import RouterPresence

@@ -19,9 +19,9 @@ from rich.table import Table
 from rich.text import Text
 
 from protocol.reference import consensus_error
+from supervisor.runfolder.result import COLLAPSE_ABOVE
 
 K_WORST = 3          # agents named per category (events, overruns, late, rejected)
-COLLAPSE_ABOVE = 20  # beyond this many agents the table collapses
 MAX_ROWS = 12        # agent rows of a collapsed table (the summary row comes on top)
 KEEP_STEPS = 256     # telemetry instants kept while waiting for a lagging agent
 BAR = 10

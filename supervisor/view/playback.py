@@ -18,6 +18,7 @@ from supervisor.view.dashboard import Dashboard, View
 from supervisor.view.foxglove_live import LiveServer
 from supervisor.runfolder.files import fresh_folder
 from supervisor.runfolder.recorder import Recorder
+from supervisor.runfolder.report import write_outputs
 from supervisor.runfolder.mcap_file import attachments, messages
 from supervisor.runfolder.reader import FILES, SCENARIO_FILE, RunFolder, load_run
 from supervisor.runfolder.topics import Message
@@ -92,32 +93,4 @@ def play(run: RunFolder, speed: float, rec: Recorder, live: LiveServer | None) -
 
 def rerender(run: RunFolder, rec: Recorder) -> dict:
     """Summary, figures, report and ``run.mcap`` again, with the code of ``etcnet run``."""
-    from supervisor.runfolder.report import write_outputs
-    from supervisor.run.lifecycle import Fleet, Restart
-    from supervisor.run.network_run import Progress, RunOptions
-
-    s = run.summary
-    # how the run ended, as it ended (run folders from before the ending keys: complete or
-    # interrupted)
-    ending = s.get("ending", "interrupted" if s.get("interrupted") else "complete")
-    t0, scale = s.get("t0"), s["scale"]
-    # restarts as the run saw them, relative to the death
-    restarts = []
-    for r in s["restarts"]:
-        died = (t0 or 0.0) + r["died_sim"] / scale
-        after = [None if r[k] is None else died + r[k]
-                 for k in ("restarted_after_s", "back_after_s", "first_record_after_s")]
-        restarts.append(Restart(r["agent"], died, *after))
-    dead = [i + 1 for i, status in enumerate(s.get("agent_status", [])) if status == "died"]
-    fleet = Fleet.recorded(run.scenario.N, run.summaries, s["agents_lost"], dead,
-                           [[o["start"], o["end"]] for o in s["router_outages"]], restarts)
-    p = Progress(fleet, t0=t0, ending=ending, signal=s.get("signal"),
-                 ending_detail=s.get("ending_detail") or s.get("refused"),
-                 clocks={int(k): v for k, v in s["clocks"].items()})
-    for r in run.events:
-        if r["step"] > 0:
-            p.events_seen.setdefault(r["agent"], []).append(r["step"])
-    opts = RunOptions(str(run.path / SCENARIO_FILE), run.path, s["scale"], run_id=s["run_id"])
-    # log.txt is the run's: its stamps count from the run's recorder, not this one
-    rec.wall_start = s.get("log_wall0") or rec.wall_start
-    return write_outputs(run.scenario, opts, p, s["rejected_at_supervisor"], rec)
+    return write_outputs(run.result(), rec)

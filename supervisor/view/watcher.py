@@ -26,7 +26,7 @@ from transport.settings import client_credentials, tls
 from supervisor.view.dashboard import Dashboard, View
 from supervisor.view.foxglove_live import LiveServer
 from supervisor.scenarios import scenario_from_args
-from supervisor.run.credentials import read_credentials
+from supervisor.credentials import read_credentials
 from transport.config import make_config
 from transport.session import open_session, quiet_logs
 from transport.supervisor_link import Listener

@@ -1,6 +1,6 @@
 """A run folder made from the reference simulator, for views of many agents.
 
-Two cores cannot run 100 agent processes in real time (see the README's performance section), so
+Two cores cannot run 100 agent processes in real time (docs/performance.md), so
 the figures, dashboard and report at N = 100 are looked at on a folder written from the
 reference: the same files, in the same format, as ``etcnet run`` writes (``agent_summaries.jsonl``
 with full-precision states, ``telemetry.jsonl`` every few steps, ``events.jsonl``, ``log.txt``),
@@ -20,10 +20,9 @@ import numpy as np
 from devkit.graphs import random_scenario_text
 from protocol.reference import Reference
 from protocol.scenario import load
-from supervisor.runfolder.report import write_outputs
-from supervisor.run.lifecycle import Fleet
 from supervisor.runfolder.recorder import Recorder
-from supervisor.run.network_run import Progress, RunOptions
+from supervisor.runfolder.report import write_outputs
+from supervisor.runfolder.result import RunResult
 
 EVERY = 5  # telemetry every this many steps, as etcnet run's default
 
@@ -68,9 +67,9 @@ def write_run(out: Path, N: int = 100, T: float = 20.0, seed: int = 1,
                    "max_lag": 0.0, "overrun_steps": []}
         summaries[i + 1] = summary
         rec.jsonl("agent_summaries.jsonl", {"agent": i + 1, **summary})
-    p = Progress(Fleet.recorded(sc.N, summaries), t0=t0)
-    opts = RunOptions(str(path), out, 1.0, run_id="synthetic")
-    write_outputs(sc, opts, p, {}, rec)
+    result = RunResult(sc, path, out, "synthetic", 1.0, summaries, ["stopped"] * sc.N, t0=t0,
+                       log_wall0=rec.wall_start)
+    write_outputs(result, rec)
     rec.close()
     return out
 

@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from transport.settings import agent_user
-from supervisor.run.credentials import make_secrets
+from supervisor.credentials import make_secrets
 from tests.lib.runs import LIMITS, REPO, SCENARIOS, agent_pids, assert_gone
 
 pytestmark = pytest.mark.slow

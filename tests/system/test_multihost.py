@@ -11,7 +11,7 @@ import subprocess
 import pytest
 
 from tests.lib.runs import assert_equal_to_reference, assert_gone
-from supervisor.run.credentials import make_secrets
+from supervisor.credentials import make_secrets
 from devkit.netns import HOSTS, ROUTER_PORT, Namespaces, run_across
 
 pytestmark = [pytest.mark.slow, pytest.mark.netns]
@@ -92,7 +92,7 @@ def test_secure_run_across_four_hosts(testbed, tmp_path):
         extra = (f"client_credentials(*read_credentials(Path({str(creds)!r})))" if creds else "()")
         probe = ("import sys, zenoh; from pathlib import Path; "
                  "from transport.config import make_config; "
-                 "from supervisor.run.credentials import read_credentials; "
+                 "from supervisor.credentials import read_credentials; "
                  "from transport.settings import client_credentials; "
                  f"c = make_config('client', ['tcp/{testbed.addr['router']}:{ROUTER_PORT}'], [], None, [], "
                  f"{extra}); c.insert_json5('connect/timeout_ms', '2000')\n"

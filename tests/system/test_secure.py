@@ -12,7 +12,7 @@ from protocol.wire import keys
 from protocol.wire.bodies import Stop
 from protocol.wire.messages import Control, Event, encode
 from transport.settings import client_credentials
-from supervisor.run.credentials import read_credentials
+from supervisor.credentials import read_credentials
 from transport.config import free_port, make_config
 from tests.lib.runs import REPO, SCENARIOS, assert_equal_to_reference, wait_for
 

@@ -7,7 +7,8 @@ import pytest
 from rich.console import Console
 
 from protocol.reference import consensus_error, simulate
-from supervisor.view.dashboard import COLLAPSE_ABOVE, LINE_MAX, View
+from supervisor.runfolder.result import COLLAPSE_ABOVE
+from supervisor.view.dashboard import LINE_MAX, View
 
 
 def _tel(step: int, x, **counts) -> dict:
