@@ -4,7 +4,7 @@ A fresh ``python -m agent`` spends about 0.4-0.5 s of CPU importing numpy, scipy
 protocol before it does anything (bench/start.py). This process imports all that once, loads
 each scenario once, and forks one child per agent; the child imports Zenoh and runs the agent.
 Zenoh never runs here: a session opened in a child hangs when the parent had Zenoh going
-(ZENOH-NOTES.md), while a parent that never imported it forked 1,500 children, 100 at a time,
+(docs/design.md section 8), while a parent that never imported it forked 1,500 children, 100 at a time,
 that all opened a session (measured here). The server is single-threaded (BLAS on one thread,
 SIGCHLD through a wakeup pipe), so nothing is locked at fork time.
 

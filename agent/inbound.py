@@ -1,6 +1,6 @@
 """Everything the agent receives, in arrival order, on one queue it blocks on.
 
-Zenoh runs every callback of a session on one thread (ZENOH-NOTES): a callback here only
+Zenoh runs every callback of a session on one thread (docs/design.md section 8): a callback here only
 puts a small tuple on a :class:`queue.SimpleQueue` and returns. The main thread blocks in
 :meth:`Inbound.get` until something arrives or its deadline passes, so a waiting agent costs
 nothing, and a record is taken in the moment it arrives. ``SimpleQueue.put`` is reentrant,

@@ -36,5 +36,5 @@ class AgentNode:
         self.inbound.put("signal")  # wakes the blocking wait at once
 
     def close(self) -> None:
-        """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""
+        """Undeclare everything before the session closes (docs/design.md section 8: no hang at exit)."""
         self.rt.close()

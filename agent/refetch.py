@@ -1,7 +1,7 @@
 """Refetch of lost records from an in-neighbour's ``latest`` queryable.
 
 Queries are issued on events only (a sequence gap, a neighbour's liveliness token coming
-back, a restart): every ``get`` costs memory on the querying side (ZENOH-NOTES), so none
+back, a restart): every ``get`` costs memory on the querying side (docs/design.md section 8), so none
 is issued in a polling loop. Replies arrive on the agent's inbound queue like any record.
 """
 

@@ -485,5 +485,5 @@ class AgentRuntime:
                 self.refetch.ask(j, min(missing))
 
     def close(self) -> None:
-        """Undeclare everything before the session closes (see ZENOH-NOTES: no hang at exit)."""
+        """Undeclare everything before the session closes (docs/design.md section 8: no hang at exit)."""
         self.link.close()

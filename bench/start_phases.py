@@ -17,7 +17,6 @@ line with its scenario, the session's open, the node (model, core, declarations,
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import statistics

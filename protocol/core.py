@@ -3,7 +3,7 @@
 Driven only by :meth:`AgentCore.advance`, :meth:`AgentCore.control` and
 :meth:`AgentCore.receive`; it knows no clock and no transport, so the
 reference simulator and the network agent run the very same code
-(DESIGN.md sections 2, 3 and 6).
+(docs/design.md sections 2 and 3; docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ class Record:
 
 @dataclass
 class Counters:
-    """What a run must show per agent (DESIGN.md section 7)."""
+    """What a run must show per agent (docs/observing.md)."""
 
     events: int = 0
     late: int = 0

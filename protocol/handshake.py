@@ -1,4 +1,4 @@
-"""Initialising ``thetahat_i(0)`` (DESIGN.md section 4).
+"""Initialising ``thetahat_i(0)`` (docs/design.md section 4).
 
 ``relay``: synchronous rounds over the graph. In round r every agent sends
 ``x_i(0)``, its ``thetahat_i(0)`` and which blocks it knows; agent i fills the

@@ -111,6 +111,6 @@ class AgentLink:
             timeout=FETCH_TIMEOUT_S, consolidation=zenoh.ConsolidationMode.NONE)
 
     def close(self) -> None:
-        """Undeclare everything, token first (ZENOH-NOTES: a declared callback hangs the exit)."""
+        """Undeclare everything, token first (docs/design.md section 8: a declared callback hangs the exit)."""
         for obj in [*reversed(self.decl), *self.pubs.values()]:
             obj.undeclare()

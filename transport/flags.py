@@ -1,10 +1,15 @@
-"""The command-line flags every etcnet process shares (argparse only, no zenoh, no I/O)."""
+"""The command-line flags every etcnet process shares (argparse only, no zenoh, no I/O).
+
+``add_zenoh_flags`` gives the zenoh-python examples' ``-m/-e/-l/-c`` flags (plus ``--cfg`` and
+the TLS files); :class:`ZenohFlags` is what they say, typed, for the library functions.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
 import re
+from dataclasses import dataclass
 from typing import Callable, NoReturn
 
 
@@ -23,6 +28,27 @@ def add_zenoh_flags(p: argparse.ArgumentParser, mode: bool = True, connect: bool
     p.add_argument("--tls-ca", metavar="PEM", help="CA certificate that signed the other side (tls/ endpoints)")
     p.add_argument("--tls-cert", metavar="PEM", help="this side's TLS certificate")
     p.add_argument("--tls-key", metavar="PEM", help="this side's TLS private key")
+
+
+@dataclass(frozen=True)
+class ZenohFlags:
+    """The standard connection flags as given (``mode`` None: the command's default)."""
+
+    mode: str | None = None
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config: str | None = None
+    cfg: tuple[str, ...] = ()
+    tls_ca: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
+
+    @classmethod
+    def of(cls, args: argparse.Namespace) -> "ZenohFlags":
+        """The flags of a command line parsed with :func:`add_zenoh_flags`."""
+        return cls(getattr(args, "mode", None), tuple(getattr(args, "connect", ())),
+                   tuple(args.listen), args.config, tuple(args.cfg), args.tls_ca, args.tls_cert,
+                   args.tls_key)
 
 
 class OneLineParser(argparse.ArgumentParser):

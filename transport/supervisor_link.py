@@ -56,7 +56,7 @@ class Listener:
                                                      _to(put, "supervisor", _kind), history=True))
 
     def close(self) -> None:
-        """Undeclare everything (ZENOH-NOTES: a declared callback hangs the exit)."""
+        """Undeclare everything (docs/design.md section 8: a declared callback hangs the exit)."""
         for obj in reversed(self.decl):
             obj.undeclare()
         self.decl = []

@@ -24,7 +24,7 @@ import numpy as np
 from protocol.wire import fields as fl
 from protocol.wire.bodies import CONTROL_BODIES, STATUS_BODIES, data_of, parse
 from protocol.core import Record
-from protocol.errors import REASONS, RejectError
+from protocol.errors import RejectError
 from protocol.handshake import HandshakeMsg
 
 VERSION = 1

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from supervisor.runfolder import figures
@@ -50,15 +49,14 @@ def table(a: RunFolder, b: RunFolder) -> list[str]:
                       enumerate(zip(r, widths))) for r in rows]
 
 
-def main(args: argparse.Namespace) -> int:
-    a, b = load_run(Path(args.run_a)), load_run(Path(args.run_b))
-    print(f"A: {a.path} ({a.summary['scenario']}, rule {a.summary['rule']}, scale {a.summary['scale']:g})")
-    print(f"B: {b.path} ({b.summary['scenario']}, rule {b.summary['rule']}, scale {b.summary['scale']:g})")
-    for line in table(a, b):
-        print(line)
+def compare(path_a: Path, path_b: Path, figure: Path) -> list[str]:
+    """The lines of the comparison of two run folders; the overlay of their errors in ``figure``."""
+    a, b = load_run(path_a), load_run(path_b)
+    lines = [f"{k}: {r.path} ({r.summary['scenario']}, rule {r.summary['rule']}, scale "
+             f"{r.summary['scale']:g})" for k, r in (("A", a), ("B", b))]
+    lines += table(a, b)
     curves = {f"{k}: {r.path.name}": c for k, r in (("A", a), ("B", b))
               if (c := r.consensus()) is not None}
     if curves:
-        path = figures.consensus(curves, Path(args.figure), "Consensus error, A and B")
-        print(f"wrote {path}")
-    return 0
+        lines.append(f"wrote {figures.consensus(curves, figure, 'Consensus error, A and B')}")
+    return lines

@@ -1,186 +1,113 @@
-"""The ``etcnet`` command line: argparse lives here, work lives in the modules."""
+"""The ``etcnet`` command line: one table of commands, each a thin module of
+``supervisor/cli/commands`` (``add_arguments``, ``run``) over the library.
+
+Only the command asked for is imported, so ``etcnet --help`` loads argparse and nothing else,
+and ``etcnet check`` loads the maths but no Zenoh, Foxglove or matplotlib.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import sys
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Sequence
 
-from protocol.design import check, format_report
-from supervisor.scenarios import PAPER, scenario_from_args
-from protocol.errors import EtcnetError, TheoryError
-from transport.flags import OneLineParser, add_zenoh_flags, integer, number
-from protocol.scenario import INITS, RULES, load
+from transport.flags import OneLineParser
 
-LONG_SIMULATION = 50_000  # agent-steps beyond which simulate draws a progress bar
+DESCRIPTION = ("etcnet: the predictor-based event-triggered consensus of Liu, Sun, Dou and Chen, "
+               "run as N agent processes over Eclipse Zenoh, beside its exact reference.")
 
 
-def cmd_check(args: argparse.Namespace) -> int:
-    sc = load(args.scenario)
-    rep = check(sc)
-    print(format_report(sc, rep))
-    return 0 if rep.ok else 2
+@dataclass(frozen=True)
+class Command:
+    """One ``etcnet`` command: its name, its module under ``supervisor/cli/commands``, its help."""
+
+    name: str
+    module: str
+    help: str
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
-    from protocol.reference import simulate
-    from supervisor.runfolder.files import write_json, write_trace
-
-    from supervisor.view.progress import progress_bar
-
-    sc = scenario_from_args(args.scenario, args.rule, args.init, args.force)
-    # a bar only for long simulations (the paper's example takes a tenth of a second)
-    with progress_bar(sc.run.steps, f"simulate {sc.name} (N = {sc.N})",
-                      show=sc.N * sc.run.steps >= LONG_SIMULATION) as advance:
-        summary, trace = simulate(sc, progress=advance)
-    summary = {"scenario": sc.name, "rule": sc.trigger.rule, "init": sc.init, **summary}
-    if args.out:
-        out = Path(args.out)
-        write_trace(trace, out)
-        write_json(summary, out / "summary.json")
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        print(f"{sc.name} [{sc.trigger.rule}, init {sc.init}]: events {summary['events']} "
-              f"(total {summary['events_total']}), final consensus error "
-              f"{summary['consensus_error_final']:.3e}")
-    return 0
+COMMANDS = (
+    Command("check", "check", "check a scenario against Assumption 1 and Theorem 1"),
+    Command("simulate", "simulate", "run the reference simulator"),
+    Command("reproduce", "reproduce", "the paper's example: table, figures, report"),
+    Command("sweep", "sweep", "reference runs over rules, a c0/c1/alpha grid and seeds: "
+            "Pareto curves, events at matched error"),
+    Command("run", "run", "run N agent processes over Zenoh and report"),
+    Command("agent", "agent", "one agent process (same as python -m agent)"),
+    Command("router", "router", "a Zenoh router (a Python session in router mode)"),
+    Command("watch", "watch", "the dashboard of a running run from any host, read-only"),
+    Command("replay", "replay", "re-render a run folder or its run.mcap: dashboard, report, "
+            "figures, Foxglove"),
+    Command("compare", "compare", "two runs side by side: events, errors, settle times"),
+    Command("delay-proxy", "delay_proxy", "a TCP proxy that delays every byte (tc netem stand-in)"),
+)
 
 
-def cmd_reproduce(args: argparse.Namespace) -> int:
-    import time
+class Version(argparse.Action):
+    """``--version``: the installed package's version, looked up only when asked (the lookup
+    costs as much as the rest of ``etcnet --help``)."""
 
-    from supervisor.runfolder.files import fresh_folder
-    from supervisor.analysis.reproduction import reproduce
+    def __init__(self, option_strings, dest, **kw) -> None:
+        super().__init__(option_strings, dest, nargs=0, help="print etcnet's version and exit")
 
-    out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S-reproduce")
-    fresh_folder(out, args.overwrite)
-    report = reproduce(out, Path(args.scenario) if args.scenario else PAPER)
-    print(f"wrote {report}")
-    return 0
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from importlib.metadata import PackageNotFoundError, version
 
-
-def _lazy(module: str):
-    """The handler ``module.main(args)``, imported only when its command runs (fast start-up)."""
-    def handler(args: argparse.Namespace) -> int:
-        return importlib.import_module(module).main(args)
-    return handler
+        try:
+            found = version("etcnet")
+        except PackageNotFoundError:
+            found = "unknown (not installed)"
+        parser.exit(0, f"etcnet {found}\n")
 
 
-def cmd_agent(args: argparse.Namespace, rest: Sequence[str]) -> int:
-    # the agent is its own program: exec it instead of importing it
-    os.execv(sys.executable, [sys.executable, "-m", "agent", *rest])
-    return 1  # pragma: no cover
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    from supervisor.cli.run_command import main as run_main
-
-    return run_main(args)
-
-
-def cmd_router(args: argparse.Namespace) -> int:
-    from supervisor.tools.router_node import main as router_main
-
-    return router_main(args)
-
-
-def cmd_delay_proxy(args: argparse.Namespace) -> int:
-    from supervisor.tools.delayproxy import main as proxy_main
-
-    return proxy_main(args)
-
-
-def parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog="etcnet", description=__doc__)
-    sub = p.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("check", help="check a scenario against Assumption 1 and Theorem 1")
-    c.add_argument("scenario")
-    s = sub.add_parser("simulate", help="run the reference simulator")
-    s.add_argument("scenario")
-    s.add_argument("--rule", choices=RULES)
-    s.add_argument("--init", choices=INITS)
-    s.add_argument("--out", help="folder for CSV trajectories, errors, events")
-    s.add_argument("--json", action="store_true", help="print one JSON object")
-    s.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
-    r = sub.add_parser("reproduce", help="the paper's example: table, figures, report")
-    r.add_argument("--out", help="folder (default: a new runs/<time>-reproduce; the tracked "
-                   "copy is docs/reproduce, rewritten with --out docs/reproduce --overwrite)")
-    r.add_argument("--overwrite", action="store_true", help="replace what --out holds")
-    r.add_argument("--scenario", help="default: scenarios/paper.toml")
-    from supervisor.analysis import sweeps as sweep
-    sw = sub.add_parser("sweep", help="reference runs over rules, a c0/c1/alpha grid and seeds: "
-                        "Pareto curves, events at matched error", description=sweep.__doc__,
-                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    sweep.add_arguments(sw)
-    sub.add_parser("agent", help="one agent process (same as python -m agent)", add_help=False)
-    run = sub.add_parser("run", help="run N agent processes over Zenoh and report")
-    from supervisor.cli.run_command import add_arguments
-
-    add_arguments(run)
-    add_zenoh_flags(run)
-    ro = sub.add_parser("router", help="a Zenoh router (a Python session in router mode)")
-    add_zenoh_flags(ro, mode=False)
-    ro.add_argument("--secure", metavar="DIR", help="authenticate every session with the "
-                    "credentials in DIR (made if missing, with --agents) and apply the ACL")
-    ro.add_argument("--agents", type=integer(1), metavar="N", help="agents to make credentials for")
-    ro.add_argument("--exit-after-run", metavar="RUN", help="exit 0 once the supervisor of run "
-                    "RUN has come and gone (a router that serves one run, as in docker-compose.yml)")
-    rp = sub.add_parser("replay", help="re-render a run folder or its run.mcap: dashboard, "
-                        "report, figures, Foxglove")
-    rp.add_argument("run", help="a run folder, or its run.mcap")
-    rp.add_argument("--out", help="folder for the re-rendered run (default RUN/replay)")
-    rp.add_argument("--overwrite", action="store_true", help="replace an earlier replay in --out")
-    rp.add_argument("--speed", type=number(minimum=0), default=0.0, metavar="S",
-                    help="sim seconds per wall second for the dashboard (default 0: no waiting)")
-    from supervisor.view.foxglove_live import add_foxglove_flag
-
-    add_foxglove_flag(rp)
-    wa = sub.add_parser("watch", help="the dashboard of a running run from any host, read-only")
-    wa.add_argument("run_id", metavar="RUN_ID")
-    wa.add_argument("--scenario", help="the run's scenario (default: scenarios/paper.toml)")
-    wa.add_argument("--rule", choices=RULES)
-    wa.add_argument("--init", choices=INITS)
-    wa.add_argument("--credentials", metavar="FILE",
-                    help="'user:password' file for a --secure run, e.g. secrets/supervisor.cred")
-    wa.add_argument("--for", dest="seconds", type=number(above=0), metavar="SECONDS",
-                    help="stop after this long (default: when the run ends)")
-    add_foxglove_flag(wa)
-    add_zenoh_flags(wa, mode=False)
-    cp = sub.add_parser("compare", help="two runs side by side: events, errors, settle times")
-    cp.add_argument("run_a", metavar="RUN_A")
-    cp.add_argument("run_b", metavar="RUN_B")
-    cp.add_argument("--figure", default="compare.png",
-                    help="the overlay of both consensus errors (default compare.png)")
-    dp = sub.add_parser("delay-proxy", help="a TCP proxy that delays every byte (tc netem stand-in)")
-    from supervisor.tools.delayproxy import add_arguments as proxy_arguments
-
-    proxy_arguments(dp)
-    return p
+def parser(chosen: str | None) -> tuple[argparse.ArgumentParser, object | None]:
+    """The parser, with the arguments of the ``chosen`` command only (and its module)."""
+    p = OneLineParser(prog="etcnet", description=DESCRIPTION)
+    p.add_argument("--version", action=Version)
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+    module = None
+    for c in COMMANDS:
+        if c.name != chosen:
+            sub.add_parser(c.name, help=c.help)
+            continue
+        module = importlib.import_module(f"supervisor.cli.commands.{c.module}")
+        sp = sub.add_parser(c.name, help=c.help, description=getattr(module, "DESCRIPTION", c.help),
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(sp)
+    return p, module
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "agent":
-        return cmd_agent(argparse.Namespace(), argv[1:])
-    args = parser().parse_args(argv)
-    handlers = {"check": cmd_check, "simulate": cmd_simulate, "reproduce": cmd_reproduce,
-                "sweep": _lazy("supervisor.analysis.sweeps"), "run": cmd_run, "router": cmd_router,
-                "delay-proxy": cmd_delay_proxy,
-                "replay": _lazy("supervisor.view.playback"), "compare": _lazy("supervisor.analysis.comparison"),
-                "watch": _lazy("supervisor.view.watcher")}
+        # the agent is its own program (its flags, its exit codes): exec it, do not import it
+        os.execv(sys.executable, [sys.executable, "-m", "agent", *argv[1:]])
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    p, module = parser(chosen if chosen in {c.name for c in COMMANDS} else None)
+    args = p.parse_args(argv)
+    return errors_in_one_line(module.run, args)
+
+
+def errors_in_one_line(run, args: argparse.Namespace) -> int:
+    """Every bad input as one line naming what was wrong, exit 2 (a refused theorem too)."""
+    from protocol.errors import EtcnetError, TheoryError
+
     try:
-        return handlers[args.cmd](args)
+        return run(args)
     except TheoryError as exc:
         print(f"etcnet: refused: {exc}", file=sys.stderr)
         return 2
     except (EtcnetError, ValueError) as exc:
         print(f"etcnet: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (``etcnet compare A B | head``): nothing more to say, to anyone
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except OSError as exc:
         print(f"etcnet: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2

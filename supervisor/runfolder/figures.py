@@ -1,4 +1,4 @@
-"""The figures of DESIGN.md section 7 (matplotlib, Agg backend, PNG files)."""
+"""The figures of a run, docs/observing.md (matplotlib, Agg backend, PNG files)."""
 
 from __future__ import annotations
 

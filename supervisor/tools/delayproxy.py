@@ -6,7 +6,6 @@ namespaces (or hosts). Order and content are kept; only the time changes.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import signal
 from dataclasses import dataclass
@@ -84,16 +83,6 @@ async def _serve(spec: ProxySpec, ready: asyncio.Event | None = None) -> None:
         await stop.wait()
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--listen", required=True, metavar="HOST:PORT")
-    p.add_argument("--to", required=True, metavar="HOST:PORT", help="where to forward")
-    p.add_argument("--delay-ms", type=float, required=True, help="held this long each way")
-
-
-def main(args: argparse.Namespace) -> int:
-    if args.delay_ms < 0:
-        raise ValueError(f"--delay-ms: expected a number >= 0, found {args.delay_ms}")
-    spec = ProxySpec(parse_hostport(args.listen, "--listen"), parse_hostport(args.to, "--to"),
-                     args.delay_ms / 1e3)
+def serve(spec: ProxySpec) -> None:
+    """Proxy until SIGTERM or SIGINT."""
     asyncio.run(_serve(spec))
-    return 0

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import signal
 import threading
 from pathlib import Path
@@ -11,6 +10,7 @@ from transport.settings import tls
 from supervisor.credentials import Secrets, load_secrets, make_secrets
 from transport.config import make_config
 from transport.session import open_session, quiet_logs
+from transport.flags import ZenohFlags
 from transport.supervisor_link import RouterPresence
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -23,30 +23,31 @@ def secrets_for(folder: Path, agents: int | None) -> Secrets:
     return make_secrets(folder, agents)
 
 
-def main(args: argparse.Namespace) -> int:
-    """Route until SIGTERM or SIGINT; agents and supervisors connect with ``-e``."""
-    listen = args.listen or [DEFAULT_LISTEN]
-    extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
-    if args.secure:
-        found = secrets_for(Path(args.secure), args.agents)
+def route(flags: ZenohFlags, secure: Path | None = None, agents: int | None = None,
+          exit_after_run: str | None = None) -> None:
+    """Route until SIGTERM or SIGINT (or the end of run ``exit_after_run``); agents and
+    supervisors connect with ``-e``; ``flags.connect`` joins other routers."""
+    listen = list(flags.listen) or [DEFAULT_LISTEN]
+    extra = tls(flags.tls_ca, flags.tls_cert, flags.tls_key)
+    if secure is not None:
+        found = secrets_for(secure, agents)
         extra += found.router_settings()
         print(f"etcnet router: {found.N} agent users and the supervisor's in {found.folder}; "
               "access control on", flush=True)
     # -e joins other routers: agents on either side reach each other through both
-    conf = make_config("router", args.connect, listen, args.config, args.cfg, extra)
+    conf = make_config("router", flags.connect, listen, flags.config, flags.cfg, extra)
     done = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: done.set())
     quiet_logs()
     with open_session(conf, [], print) as session:
-        run = args.exit_after_run
+        run = exit_after_run
         presence = RouterPresence(session, run, lambda: _exit(run, done))
-        peers = f"; connected to {', '.join(args.connect)}" if args.connect else ""
+        peers = f"; connected to {', '.join(flags.connect)}" if flags.connect else ""
         print(f"etcnet router: listening on {', '.join(listen)}{peers}", flush=True)
         done.wait()
         presence.close()
     print("etcnet router: stopped", flush=True)
-    return 0
 
 
 def _exit(run: str, done: threading.Event) -> None:

@@ -8,7 +8,6 @@ folder (a ``Recorder`` tap), so the run's own code path is unchanged.
 
 from __future__ import annotations
 
-import argparse
 
 import foxglove
 
@@ -18,7 +17,6 @@ from supervisor.view.dashboard import View
 from supervisor.runfolder.recorder import Recorder
 from supervisor.runfolder.topics import Message, Topics
 
-DEFAULT_PORT = 8765
 HOST = "127.0.0.1"
 
 
@@ -34,7 +32,7 @@ class LiveServer:
         TCP port on 127.0.0.1; 0 picks a free one (see ``port``).
     """
 
-    def __init__(self, view: View, port: int = DEFAULT_PORT) -> None:
+    def __init__(self, view: View, port: int) -> None:
         self.view = view
         self.context = foxglove.Context()
         try:
@@ -79,12 +77,6 @@ class LiveServer:
     def close(self) -> None:
         self.sink.close()
         self.server.stop()
-
-
-def add_foxglove_flag(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--foxglove", nargs="?", type=int, const=DEFAULT_PORT, metavar="PORT",
-                   help=f"serve the run live to Foxglove on ws://{HOST}:PORT (default "
-                        f"{DEFAULT_PORT}; 0 picks a free port)")
 
 
 def start_live(port: int | None, view: View, rec: Recorder) -> LiveServer | None:

@@ -1,4 +1,4 @@
-"""``etcnet replay RUN``: a finished run again, from its folder or its ``run.mcap``.
+"""A finished run again (``etcnet replay RUN``), from its folder or its ``run.mcap``.
 
 The dashboard is played from ``telemetry.jsonl`` at a chosen speed (sim seconds per wall second;
 0: as fast as it can), optionally into Foxglove live, then the report, figures, ``summary.json``
@@ -8,7 +8,6 @@ and ``run.mcap`` are made again from the agents' summaries by the same code as `
 
 from __future__ import annotations
 
-import argparse
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -20,14 +19,16 @@ from supervisor.runfolder.files import fresh_folder
 from supervisor.runfolder.recorder import Recorder
 from supervisor.runfolder.report import write_outputs
 from supervisor.runfolder.mcap_file import attachments, messages
-from supervisor.runfolder.reader import FILES, SCENARIO_FILE, RunFolder, load_run
+from supervisor.runfolder.reader import FILES, RunFolder, load_run
 from supervisor.runfolder.topics import Message
 
 REPLAY_LOG = "replay.log"
 
 
-def main(args: argparse.Namespace) -> int:
-    src = Path(args.run)
+def replay(src: Path, out: Path | None = None, overwrite: bool = False, speed: float = 0.0,
+           foxglove: int | None = None) -> tuple[Path, dict]:
+    """Play the run folder (or ``run.mcap``) ``src`` at ``speed`` and write it again into
+    ``out`` (default ``RUN/replay``); the folder and its summary."""
     # read what to replay before anything is written
     run = None
     if src.is_dir():
@@ -38,7 +39,7 @@ def main(args: argparse.Namespace) -> int:
     else:
         raise EtcnetError(f"RUN {src}: expected a run folder or its run.mcap, found nothing there")
     base = src if src.is_dir() else src.parent
-    out = fresh_folder(Path(args.out) if args.out else base / "replay", args.overwrite)
+    out = fresh_folder(out if out is not None else base / "replay", overwrite)
     for name, data in files.items():
         (out / name).write_bytes(data)
     # a folder was read above; an MCAP's attachments are read where they were written
@@ -46,18 +47,16 @@ def main(args: argparse.Namespace) -> int:
     rec = Recorder(out, log_name=REPLAY_LOG)
     live = None
     try:
-        if args.foxglove is not None:
-            live = LiveServer(View(run.scenario.N, run.h, run.scenario.run.T), args.foxglove)
+        if foxglove is not None:
+            live = LiveServer(View(run.scenario.N, run.h, run.scenario.run.T), foxglove)
             print(f"foxglove: serving ws://127.0.0.1:{live.port}", flush=True)
-        play(run, args.speed, rec, live)
+        play(run, speed, rec, live)
         net = rerender(run, rec)
     finally:
         if live is not None:
             live.close()
         rec.close()
-    print(f"wrote {out / 'report.md'}: events {net['events_total']}, final consensus error "
-          f"{net['consensus_error_final']}, settle time {net.get('settle_time')}")
-    return 0
+    return out, net
 
 
 def play(run: RunFolder, speed: float, rec: Recorder, live: LiveServer | None) -> None:

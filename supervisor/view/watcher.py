@@ -12,7 +12,6 @@ sent its summary, or after ``--for`` seconds.
 
 from __future__ import annotations
 
-import argparse
 import queue
 import time
 from pathlib import Path
@@ -22,12 +21,13 @@ from protocol.wire import keys
 from protocol.wire.bodies import data_of
 from protocol.wire.messages import Expect, Inbox, Status
 from protocol.model import PREDICTOR_RULES
+from protocol.scenario import Scenario
 from transport.settings import client_credentials, tls
 from supervisor.view.dashboard import Dashboard, View
 from supervisor.view.foxglove_live import LiveServer
-from supervisor.scenarios import scenario_from_args
 from supervisor.credentials import read_credentials
 from transport.config import make_config
+from transport.flags import ZenohFlags
 from transport.session import open_session, quiet_logs
 from transport.supervisor_link import Listener
 
@@ -95,28 +95,28 @@ class Watcher:
         return self.supervisor_gone or len(self.summaries) == self.view.N
 
 
-def main(args: argparse.Namespace) -> int:
-    sc = scenario_from_args(args.scenario, args.rule, args.init, force=True)
-    if not args.connect:
-        raise ValueError("-e/--connect: the endpoint of the run's router, e.g. tcp/10.0.0.1:7447")
-    extra = tls(args.tls_ca, args.tls_cert, args.tls_key)
-    if args.credentials:
-        extra += client_credentials(*read_credentials(Path(args.credentials)))
-    conf = make_config("client", args.connect, args.listen, args.config, args.cfg, extra)
+def watch(sc: Scenario, run_id: str, flags: ZenohFlags, credentials: Path | None = None,
+          seconds: float | None = None, foxglove: int | None = None) -> str:
+    """Watch run ``run_id`` of scenario ``sc`` through the router at ``flags.connect`` until it
+    ends (or ``seconds``); the last line to say."""
+    extra = tls(flags.tls_ca, flags.tls_cert, flags.tls_key)
+    if credentials is not None:
+        extra += client_credentials(*read_credentials(credentials))
+    conf = make_config("client", flags.connect, flags.listen, flags.config, flags.cfg, extra)
     quiet_logs()
     view = View(sc.N, sc.run.h, sc.run.T)
     theta = (sc.N - 1) * sc.n if sc.trigger.rule in PREDICTOR_RULES else 0
-    end = None if args.seconds is None else time.time() + args.seconds
+    end = None if seconds is None else time.time() + seconds
     say = lambda line: print(f"etcnet watch: {line}", flush=True)  # noqa: E731
-    with open_session(conf, args.connect, say) as session:
-        w = Watcher(view, args.run_id, sc.n, theta, sc.run.steps)
-        listener = Listener(session, args.run_id, w.q.put, supervisor=True)
+    with open_session(conf, flags.connect, say) as session:
+        w = Watcher(view, run_id, sc.n, theta, sc.run.steps)
+        listener = Listener(session, run_id, w.q.put, supervisor=True)
         try:
-            if args.foxglove is not None:
-                w.live = LiveServer(view, args.foxglove)
+            if foxglove is not None:
+                w.live = LiveServer(view, foxglove)
                 print(f"foxglove: serving ws://127.0.0.1:{w.live.port}", flush=True)
-            print(f"watching run {args.run_id} ({sc.name}, N = {sc.N}) via "
-                  f"{', '.join(args.connect)}", flush=True)
+            print(f"watching run {run_id} ({sc.name}, N = {sc.N}) via "
+                  f"{', '.join(flags.connect)}", flush=True)
             _loop(w, end)
         except KeyboardInterrupt:
             pass
@@ -125,10 +125,9 @@ def main(args: argparse.Namespace) -> int:
                 w.live.close()
             listener.close()
     rejected = sum(w.inbox.rejected.values())
-    print(f"watch: {w.records} records, {len(w.summaries)} summaries, {rejected} rejected; "
-          + ("the run's supervisor is gone" if w.supervisor_gone else
-             "every summary seen" if w.done() else "stopped"), flush=True)
-    return 0
+    return (f"watch: {w.records} records, {len(w.summaries)} summaries, {rejected} rejected; "
+            + ("the run's supervisor is gone" if w.supervisor_gone else
+               "every summary seen" if w.done() else "stopped"))
 
 
 def _loop(w: Watcher, end: float | None) -> None:

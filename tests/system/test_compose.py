@@ -52,7 +52,7 @@ def test_every_agent_has_a_service_with_a_valid_command(compose, monkeypatch):
             rules.add((sc.trigger.rule, sc.init))
             assert _endpoints(cmd) == [f"tcp/router:{ROUTER_PORT}"], name
         else:
-            args = supervisor_parser().parse_args(cmd[1:])
+            args = supervisor_parser(cmd[1])[0].parse_args(cmd[1:])
             if args.cmd == "run":
                 assert args.external and _endpoints(cmd) == [f"tcp/router:{ROUTER_PORT}"]
                 runs.add(args.run_id)

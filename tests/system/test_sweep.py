@@ -9,7 +9,8 @@ import pytest
 from protocol.reference import consensus_error, simulate
 from protocol.scenario import load
 from supervisor.analysis import pareto
-from supervisor.analysis.sweeps import Job, Sweep, execute, parse_seeds, run_job, window_rms
+from supervisor.analysis.sweeps import Job, Sweep, execute, run_job, window_rms
+from supervisor.cli.commands.sweep import parse_seeds
 from tests.lib.runs import SCENARIOS, etcnet
 
 
