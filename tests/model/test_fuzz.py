@@ -11,7 +11,8 @@ import time
 
 from protocol.wire.bodies import Handshake, Ready, Start, Stop, Telemetry, STOP_REASONS
 from protocol.errors import RejectError
-from protocol.wire.messages import (CONTROL_KINDS, REASONS, Control, Event, Expect, Inbox, Relay, Status,
+from protocol.errors import REASONS
+from protocol.wire.messages import (CONTROL_KINDS, Control, Event, Expect, Inbox, Relay, Status,
                                decode, encode)
 from tests.lib.wire_samples import COUNTERS, valid_bodies
 
