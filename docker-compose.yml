@@ -10,7 +10,7 @@
 # again by Docker (restart: on-failure) and resumes from its checkpoint on the 'checkpoints'
 # volume (--resume). Variables (environment or .env), with their defaults:
 #   RUN_ID=compose  SCENARIO=scenarios/paper.toml  SCALE=1  RULE=predictor  INIT=relay
-#   ROUTER=tcp/router:7447 (the endpoint every session connects to; another host's router: see README)
+#   ROUTER=tcp/router:7447 (the endpoint every session connects to; another host's router: docs/deployment.md)
 #   ROUTER_PUBLISH=127.0.0.1:7447 (where the host publishes the router's port; 0.0.0.0:7447 for other hosts)
 #   BASE=python:3.11-slim (the image to build on)  IMAGE=etcnet:latest (the image's tag)
 x-etcnet: &etcnet

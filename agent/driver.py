@@ -5,8 +5,8 @@ deadline passes (:meth:`agent.inbound.Inbound.get`): a waiting agent costs nothi
 control message is acted on the moment it arrives. The real-time loop sleeps to its next
 boundary and then takes everything that arrived meanwhile: a record is applied at its due
 boundary anyway (its arrival is stamped by the transport's handler), and a timed wait on a
-lock or a queue costs 15-20 us of CPU more per wake-up than ``time.sleep`` here (README,
-performance). A sleep lasts at most :data:`MAX_SLEEP_S`, so that a stop (message or signal)
+lock or a queue costs 15-20 us of CPU more per wake-up than ``time.sleep`` here
+(docs/performance.md). A sleep lasts at most :data:`MAX_SLEEP_S`, so that a stop (message or signal)
 is read within it whatever the step length. When the next boundaries have nothing to do (the
 core knows them ahead and nothing is due: :meth:`AgentRuntime.next_wake`), it waits on the
 queue instead, up to the first that has: a wake-up is most of a step's CPU here, and

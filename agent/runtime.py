@@ -38,7 +38,7 @@ from protocol.scenario import Scenario
 Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
 # telemetry at most this often on the wall clock, whatever the scale (--telemetry-every is
 # the least number of steps between two): 5 a second, more than the live dashboard's 4
-# redraws (at 10 a second, the 100 agents' telemetry was a fifth of a run's CPU: encoding,
+# redraws (10 a second of 100 agents' telemetry costs a fifth of a run's CPU: encoding,
 # both Zenoh ends, the supervisor's decoding and its log)
 TELEMETRY_PERIOD_S = 0.2
 # agent i takes its boundaries (i - 1) / N of this fraction of a step after the deadline, so
@@ -157,8 +157,8 @@ class AgentRuntime:
         no own event, no telemetry sample, checkpoint or the last step): the driver takes it
         late, with the next one that has something to do, or when an item arrives, first
         (:meth:`catch_up`). Its results are the same; only its deadline is gone (such a
-        boundary is never an overrun). A waiting agent costs nothing, and at 100 agents the
-        per-step wake-up was most of a step's CPU (README, performance). The boundary it wakes
+        boundary is never an overrun). A waiting agent costs nothing, and at 100 agents a
+        per-step wake-up is most of a step's CPU (docs/performance.md). The boundary it wakes
         for is kept (``wake_step``): :meth:`catch_up` and the overrun count read it.
         """
         due = self.next_deadline()

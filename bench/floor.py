@@ -1,4 +1,4 @@
-"""The floor loop: what one process per agent costs at the least (issue 10).
+"""The floor loop: what one process per agent costs at the least.
 
 One process: a Zenoh client session of a router, 3 subscribers drained with ``try_recv`` at
 every step, a put every 50 steps, a 2 x 2 matrix-vector product, and a sleep to the next

@@ -6,7 +6,7 @@ Each condition builds the four hosts of tests/test_multihost.py (router, agents 
 agents 4-6, supervisor), adds a one-way delay (a TCP proxy in front of the router holding
 D/2 each way, so agent to agent is D) or loss (nftables in the router's namespace dropping
 a fraction of the TCP packets in and out), runs ``scenarios/paper.toml`` and keeps the
-run's summary and report. It prints and writes the table the README carries.
+run's summary and report. It prints and writes the table docs/faults-and-security.md carries.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def one(name: str, delay_ms: float, loss: float, scale: float, out: Path) -> dic
     finally:
         bed.close()
     s = json.loads((out / run / "summary.json").read_text())
-    # keep what the README points at: the report, its numbers, the log, the consensus figure
+    # keep what the docs point at: the report, its numbers, the log, the consensus figure
     keep = {"report.md", "summary.json", "log.txt", "consensus.png"}
     for path in (out / run).iterdir():
         if path.name not in keep:

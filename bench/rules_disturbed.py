@@ -5,7 +5,7 @@ Usage: python bench/rules_disturbed.py [--seeds 0-19] [--jobs N] [--out docs/swe
 sigma = 0.01, 20 seeds, each rule's Pareto curve over a c0 grid wide enough to bracket
 1.14x-1.5x the noise floor (the ``periodic`` run) on both scenarios; error = RMS of
 ``||delta(t)||`` over the second half of the run. Writes ``<out>/<scenario>/`` (runs.csv,
-table.md, pareto*.png) and prints each table: the README's "Rules under disturbance".
+table.md, pareto*.png) and prints each table: docs/sweep/ and the rules under noise in docs/performance.md.
 """
 
 from __future__ import annotations

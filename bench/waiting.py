@@ -5,8 +5,8 @@ queue (agent/inbound.py). CPU time per agent is read at the start and the end of
 after every agent has joined (its liveliness token is visible): from /proc/<pid>/stat (utime +
 stime, in clock ticks of 10 ms: one tick over 5 s is already 0.2 %, so a process is charged a
 whole tick whenever it happens to run at one) and from /proc/<pid>/task/*/schedstat (the
-scheduler's run time of every thread, in nanoseconds: the precise figure). Target (issue 9):
-at most 0.2 % of a core each.
+scheduler's run time of every thread, in nanoseconds: the precise figure). Target: at most
+0.2 % of a core each.
 
     .venv/bin/python bench/waiting.py [--agents 20] [--window 5]
 """

@@ -8,7 +8,7 @@ vectors are arrays. Both the reference and the agents run the same core, hence t
 arithmetic: the network stays bit-identical to the reference. Events, arrivals, replays and
 ``thetahat_i`` stay in numpy (rare, and where the sizes are). Against numpy (BLAS sums with
 fused multiply-adds) the states differ in the last bits; every scenario file under every rule
-keeps its event counts (README, Performance).
+keeps its event counts (docs/choices.md).
 """
 
 from __future__ import annotations

@@ -10,8 +10,8 @@ BLOCK = dict(congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh
 # not through a declared publisher: since Zenoh 1.0 a declared publisher filters its writes on
 # the subscribers the router has told it of so far, and a put made before that news arrived is
 # dropped without a word (Zenoh's 1.0 release notes); a session put always goes to the router,
-# which knows every subscriber whose token we saw. (The 200-agent start that can stall, README
-# "Performance", is another loss: sessions the router closed under load.)
+# which knows every subscriber whose token we saw. (A 200-agent start that
+# stalls is another loss, docs/design.md section 8: sessions the router closed under load.)
 PUT = dict(congestion_control=zenoh.CongestionControl.BLOCK)
 
 

@@ -3,8 +3,7 @@
 On a small machine every agent process shares two cores with the others, the router and the
 supervisor. Under the default scheduler a boundary waits behind whatever the kernel chose to
 run first; with ``SCHED_FIFO`` an agent's thread that wakes for its deadline preempts every
-ordinary thread at once (README, performance: at 100 agents at scale 1 the overruns of a
-T = 4 s run went from 2-1,077 to 0). The kernel's real-time throttling
+ordinary thread at once (docs/performance.md). The kernel's real-time throttling
 (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) still leaves the ordinary threads
 their share. It needs root or ``CAP_SYS_NICE`` (``cap_add: [SYS_NICE]`` in docker compose).
 """

@@ -1,5 +1,5 @@
 """Every bad option and OS error a new user can make: one line naming it, exit 2, no traceback,
-nothing left running (one case per item of issue 9's list)."""
+nothing left running (one case per item)."""
 
 import os
 import subprocess

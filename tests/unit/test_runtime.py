@@ -202,8 +202,8 @@ def test_a_start_before_the_handshake_of_a_whole_network_is_not_kept(paper):
 
 
 def test_relays_lost_in_the_handshake_are_sent_again_when_it_is_asked_again(paper):
-    # a session the router closed during the handshake lost relays both ways (README,
-    # performance: the 200-agent start); the supervisor sends the handshake again, and every
+    # a session the router closed during the handshake lost relays both ways (docs/design.md
+    # section 7: a 200-agent start); the supervisor sends the handshake again, and every
     # agent sends what its handshake sent: relays and its t = 0 record
     net = _net(paper)
     net.cut = {1}  # agent 1's relay of round 0 and its t = 0 record are lost

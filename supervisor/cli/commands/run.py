@@ -21,7 +21,7 @@ MAX_WALL_S = 86400.0
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="default: scenarios/paper.toml")
     add_scenario_choices(p)
-    p.add_argument("--out", help="run folder (default runs/<time>-<scenario>-<rule>); an existing "
+    p.add_argument("--out", help="run folder (default runs/<time>-<scenario>-<rule>-<run id>); an existing "
                    "one is refused unless --overwrite")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the run in an existing --out folder")
