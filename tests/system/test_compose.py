@@ -115,7 +115,8 @@ def test_the_image_holds_every_package_of_the_project():
     # a package missing from the image installs (the layer makes empty ones) but fails at run time
     import tomllib
 
-    packages = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    found = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]
+    packages = [p.rstrip("*") for p in found["include"]]
     text = (REPO / "Dockerfile").read_text()
     missing = [p for p in packages if f"COPY {p} ./{p}" not in text]
     assert not missing, f"Dockerfile copies no {missing}"

@@ -32,7 +32,7 @@ def test_refused_without_the_privilege_says_what_is_needed():
     code = ("import os, resource, sys; sys.path.insert(0, '.')\n"
             "resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n"
             "os.getuid() == 0 and os.setuid(65534)\n"
-            "from protocol import sched\n"
+            "from transport import sched\n"
             "try:\n    sched.check(10)\nexcept ValueError as e:\n    print(e)\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
                          timeout=60)
