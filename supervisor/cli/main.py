@@ -60,7 +60,8 @@ class Version(argparse.Action):
             found = version("etcnet")
         except PackageNotFoundError:
             found = "unknown (not installed)"
-        parser.exit(0, f"etcnet {found}\n")
+        print(f"etcnet {found}")
+        parser.exit(0)
 
 
 def parser(chosen: str | None) -> tuple[argparse.ArgumentParser, object | None]:

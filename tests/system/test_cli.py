@@ -89,3 +89,29 @@ def test_simulate_json_and_csv(tmp_path):
     assert len(events) == 1 + out["events_total"]
     traj = (tmp_path / "o" / "trajectories.csv").read_text().splitlines()
     assert len(traj) == 1 + 2001
+
+
+HEAVY = ("zenoh", "foxglove", "matplotlib")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["check", str(SCENARIOS / "paper.toml")]])
+def test_help_and_check_load_no_zenoh_foxglove_or_matplotlib(argv):
+    # what the command line loads for the commands a user types first: the table, the maths
+    import subprocess
+    import sys
+
+    from tests.lib.runs import REPO
+
+    code = ("import sys\nfrom supervisor.cli.main import main\ntry:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\nprint(sorted({m.split('.')[0] for m in sys.modules}))")
+    out = subprocess.run([sys.executable, "-c", code, *argv], cwd=REPO, capture_output=True,
+                         text=True, timeout=60)
+    loaded = eval(out.stdout.strip().splitlines()[-1])  # the list printed last
+    assert "supervisor" in loaded and not [m for m in HEAVY if m in loaded], out.stderr
+    if argv == ["--help"]:
+        assert "numpy" not in loaded and "COMMAND" in out.stdout
+
+
+def test_version_names_the_installed_package():
+    res = etcnet("--version")
+    assert res.returncode == 0 and re.fullmatch(r"etcnet \d+\.\d+\.\d+\n", res.stdout)
