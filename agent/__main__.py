@@ -1,4 +1,4 @@
-"""``python -m agent SCENARIO --id I --run RUN [--credentials FILE] [-m MODE] [-e EP] [-l EP] [-c FILE] [--cfg K:V]``."""
+"""``python -m agent SCENARIO --id I|auto --run RUN [--credentials FILE] [-m MODE] [-e EP] [-l EP] [-c FILE] [--cfg K:V]``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 import zenoh
 
 from agent.args import Loader, options
+from agent.ids import join, new_nonce
 from agent.node import AgentNode, AgentOptions
 from agent.orphan import stop_with_parent
 from agent.connection import make_config, security
@@ -14,22 +15,37 @@ from transport import sched
 from protocol.errors import EtcnetError
 from protocol.scenario import Scenario, load
 from transport.agent_link import AgentLink
+from transport.claimant import Claimant
 from transport.session import open_session
 
 
+def _sayer(agent: int):
+    name = f"etcnet agent {agent}" if agent else "etcnet agent"
+    return lambda line: print(f"{name}: {line}", flush=True)
+
+
 def main(conf: zenoh.Config, scenario: Scenario, opts: AgentOptions) -> int:
-    """Open the session, run the agent, close everything whatever happens."""
+    """Open the session, claim the id, run the agent, close everything whatever happens."""
     zenoh.init_log_from_env_or("error")
-    say = lambda line: print(f"etcnet agent {opts.agent_id}: {line}", flush=True)  # noqa: E731
+    say = _sayer(opts.wish.want if opts.wish.exact else 0)
     with open_session(conf, opts.connect, say) as session:
         say(f"session open ({', '.join(opts.connect) or 'configured endpoints'}), run {opts.run}")
-        node = AgentNode(scenario, opts, lambda put, reply, nbrs: AgentLink(
-            session, opts.run, opts.agent_id, nbrs, put, reply))
-        say("joined (liveliness token declared); waiting for the supervisor's handshake")
+        nonce = new_nonce()
+        claimant = Claimant(session, opts.run, nonce)
         try:
-            return node.main()
+            opts = join(claimant, nonce, scenario.N, opts, f"scenario {scenario.name}", say)
+            say = _sayer(opts.agent_id)
+            say(f"id {opts.agent_id} granted by the supervisor"
+                + (", resuming its checkpoint" if opts.restore else ""))
+            node = AgentNode(scenario, opts, lambda put, reply, nbrs: AgentLink(
+                session, opts.run, opts.agent_id, nbrs, put, reply))
+            say("joined (liveliness token declared); waiting for the supervisor's handshake")
+            try:
+                return node.main()
+            finally:
+                node.close()
         finally:
-            node.close()
+            claimant.close()
 
 
 def parse(argv: list[str], loader: Loader = load) -> tuple[zenoh.Config, Scenario, AgentOptions]:

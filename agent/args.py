@@ -7,10 +7,10 @@ A fork server (agent/forkserver.py) reads it before it forks, and no Zenoh may b
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+import os
 from typing import Callable
 
-from agent import checkpoint
+from agent.ids import AUTO, id_value, wish_of
 from agent.node import AgentOptions
 from transport.flags import OneLineParser, add_zenoh_flags, integer, number, run_id
 from protocol.scenario import INITS, RULES, Scenario, load
@@ -23,7 +23,9 @@ def parser() -> OneLineParser:
     """The flags of ``etcnet agent`` / ``python -m agent``."""
     p = OneLineParser(prog="etcnet agent", description="one agent process of an etcnet run")
     p.add_argument("scenario")
-    p.add_argument("--id", type=integer(1), required=True, help="1-based agent id")
+    p.add_argument("--id", type=_id_flag, metavar="ID|auto",
+                   help="1-based agent id, or auto: any id no live agent of the run holds, "
+                        "granted by its supervisor at the join (default: $ETCNET_ID)")
     p.add_argument("--run", type=run_id, required=True, help="run id given by the supervisor")
     p.add_argument("--rule", choices=RULES)
     p.add_argument("--init", choices=INITS)
@@ -66,15 +68,42 @@ def options(argv: list[str], loader: Loader = load) -> tuple[argparse.Namespace,
     sc = loader(a.scenario)
     sc = sc.with_rule(a.rule) if a.rule else sc
     sc = sc.replace(init=a.init) if a.init else sc
-    if not 1 <= a.id <= sc.N:
-        p.error(f"--id: expected 1..{sc.N}, found {a.id}")
+    raw = _agent_id(p, a.id, sc.N)
     if not a.connect and not a.config:
         p.error("-e/--connect: expected the router's endpoint, e.g. -e tcp/10.0.0.1:7447")
     for flag, given in (("--restore", a.restore), ("--resume", a.resume)):
         if given and not a.checkpoint:
             p.error(f"{flag}: expected --checkpoint DIR too")
-    restore = a.restore or (a.resume and checkpoint.resumable(Path(a.checkpoint), a.id, a.run, sc.run.T))
-    opts = AgentOptions(a.id, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
-                        a.supervisor_grace, a.checkpoint, restore, tuple(a.connect), a.rt_priority,
-                        not a.every_step)
+    wish = wish_of(raw, a.resume, a.restore, a.checkpoint, a.run, sc.N, sc.run.T)
+    if a.restore and not wish.resume:
+        p.error(f"--restore: expected a checkpoint of run {a.run} that is not over in "
+                f"{a.checkpoint}, found none")
+    # the id and the restore are the supervisor's grant (agent/ids.py: join)
+    opts = AgentOptions(0, a.run, a.telemetry_every, a.clock_offset, a.stop_grace,
+                        a.supervisor_grace, a.checkpoint, False, tuple(a.connect), a.rt_priority,
+                        not a.every_step, wish)
     return a, sc, opts
+
+
+def _id_flag(text: str) -> int | str:
+    try:
+        return id_value(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _agent_id(p: OneLineParser, given: int | str | None, N: int) -> int | str:
+    """``--id``, else ``$ETCNET_ID``: ``auto`` or an id of ``1..N``."""
+    flag = "--id"
+    if given is None:
+        env = os.environ.get("ETCNET_ID")
+        if env is None:
+            p.error("--id: expected an agent id or auto (or ETCNET_ID in the environment)")
+        flag = "ETCNET_ID"
+        try:
+            given = id_value(env)
+        except ValueError as exc:
+            p.error(f"{flag}: {exc}")
+    if given != AUTO and not 1 <= int(given) <= N:
+        p.error(f"{flag}: expected 1..{N} or auto, found {given}")
+    return given

@@ -12,10 +12,20 @@ MATCH_TIMEOUT_S = 5.0
 
 
 @dataclass(frozen=True)
+class Wish:
+    """The id an agent asks its run for at its join (agent/ids.py)."""
+
+    want: int = 0                   # 0: any; else the id asked for (exact) or hinted
+    exact: bool = False             # --id K: that id or none
+    resume: tuple[int, ...] = ()    # ids whose checkpoint in --checkpoint DIR it can resume
+    why: str = ""                   # where ``want`` came from, for the agent's log
+
+
+@dataclass(frozen=True)
 class AgentOptions:
     """What one agent process is told on its command line."""
 
-    agent_id: int
+    agent_id: int  # 0 until the run's supervisor has granted the id (--id auto)
     run: str
     telemetry_every: int = 5
     clock_offset: float = 0.0
@@ -26,3 +36,4 @@ class AgentOptions:
     connect: tuple[str, ...] = ()
     rt_priority: int = 0  # SCHED_FIFO priority of the real-time phase (transport/sched.py); 0: off
     coalesce: bool = True  # boundaries with nothing to do taken late, together (runtime.next_wake)
+    wish: Wish = Wish()  # what it claims at its join; agent_id and restore follow the grant

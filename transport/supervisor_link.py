@@ -9,7 +9,9 @@ Items put on the queue, as ``(tag, key, data)``:
 - ``live``: an agent's liveliness token, ``data`` True on PUT, False on DELETE;
 - ``supervisor``: the run's supervisor token (a watcher only), same data;
 - ``router``: an ``etcnet router`` token (a client supervisor only), same data;
-- ``status`` and ``event``: an agent's message, ``data`` the payload bytes.
+- ``status`` and ``event``: an agent's message, ``data`` the payload bytes;
+- ``claimant``: a claimant token (a supervisor only), ``data`` True on PUT, False on DELETE;
+- ``claim``: an id claim (a supervisor only), ``data`` a :class:`ClaimQuery` to answer.
 """
 
 from __future__ import annotations
@@ -62,6 +64,33 @@ class Listener:
         self.decl = []
 
 
+class ClaimQuery:
+    """An agent's id claim, held until the supervisor's main loop answers it.
+
+    A Zenoh query stays open until it is dropped: the reply may come from any thread, later
+    than the callback that received it (supervisor/run/claims.py defers it to the main loop).
+    """
+
+    def __init__(self, query: zenoh.Query) -> None:
+        self.query = query
+        payload = query.payload
+        self.payload = b"" if payload is None else payload.to_bytes()
+
+    def answer(self, payload: bytes) -> None:
+        """Reply once and close the query (the claimant may have stopped waiting: no matter)."""
+        try:
+            self.query.reply(self.query.key_expr, payload)
+        finally:
+            self.query.drop()
+
+    def reject(self, reason: str) -> None:
+        """An error reply (a claim that does not decode) and close the query."""
+        try:
+            self.query.reply_err(reason)
+        finally:
+            self.query.drop()
+
+
 class SupervisorLink(Listener):
     """A supervisor's session: the listener, the control publisher, the clock queries, the
     supervisor's token and (``client``) the routers' tokens.
@@ -80,8 +109,19 @@ class SupervisorLink(Listener):
             self.decl.append(session.liveliness().declare_subscriber(
                 keys.router_alive(), _to(put, "router", _kind), history=True))
         self.control = zenoh.KeyExpr(keys.control_key(run))  # put on the session (samples.PUT)
+        self._declare_claims(put)
         # the token comes last: agents that see it can be sure we listen
         self.decl.append(session.liveliness().declare_token(keys.supervisor_alive(run)))
+
+    def _declare_claims(self, put: Put) -> None:
+        """The claimants' tokens, then the claim queryable (docs/wire.md section 8): an agent
+        claims only once it sees our token, declared after both."""
+        self.decl += [
+            self.s.liveliness().declare_subscriber(keys.all_claimants(self.run),
+                                                   _to(put, "claimant", _kind), history=True),
+            self.s.declare_queryable(keys.claim_key(self.run), lambda q: put(
+                ("claim", str(q.key_expr), ClaimQuery(q)))),
+        ]
 
     def publish(self, payload: bytes) -> None:
         """Put one control message (reliable, congestion control BLOCK)."""

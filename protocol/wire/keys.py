@@ -41,3 +41,22 @@ def parse_agent_key(key: str) -> tuple[str, int, str] | None:
 def checkpoint_file(agent: int) -> str:
     """File name of an agent's checkpoint in the run's checkpoint folder."""
     return f"agent{agent}.ckpt"
+
+
+def claim_key(run: str) -> str:
+    """The supervisor's queryable that answers agents' id claims."""
+    return f"{PREFIX}/{run}/supervisor/claim"
+
+
+def claimant_key(run: str, nonce: str) -> str:
+    """The liveliness token an agent holds from before its claim to its exit."""
+    return f"{PREFIX}/{run}/claimant/{nonce}"
+
+
+def all_claimants(run: str) -> str:
+    return f"{PREFIX}/{run}/claimant/*"
+
+
+def claimant_nonce(key: str) -> str:
+    """The nonce of a claimant token's key (its last chunk)."""
+    return str(key).rpartition("/")[2]

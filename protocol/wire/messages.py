@@ -4,7 +4,9 @@ Grouped by direction:
 
 - agent -> agent: :class:`Event` (a record), :class:`Relay` (handshake round);
 - agent -> supervisor: :class:`Status` (a body of kind ready, telemetry, summary, clock);
-- supervisor -> agents: :class:`Control` (a body of kind handshake, start, stop).
+- supervisor -> agents: :class:`Control` (a body of kind handshake, start, stop);
+- an agent's id, claimed at its join: :class:`Claim` (the payload of a query to the
+  supervisor) and :class:`Grant` (the supervisor's reply).
 
 Bodies are typed and checked field by field in :mod:`protocol.wire.bodies`.
 
@@ -27,7 +29,8 @@ from protocol.core import Record
 from protocol.errors import RejectError
 from protocol.handshake import HandshakeMsg
 
-VERSION = 1
+# 2: ids claimed at the join (Claim, Grant); an agent declares nothing of its id before
+VERSION = 2
 # a sender keeps this many records for refetch; older gaps can only be superseded
 MAX_GAP = 256
 
@@ -100,7 +103,40 @@ class Control:
         return self.body.KIND
 
 
-MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control)}
+# why a claim is refused (Grant.refused; "" for a grant): agent/ids.py says each in a line
+REFUSALS = ("held", "full", "started", "agents", "token", "ended")
+
+
+@dataclass(frozen=True)
+class Claim:
+    """An agent asks the run's one authority, its supervisor, for an id (the payload of a
+    query on ``keys.claim_key``), once its claimant token ``nonce`` is declared."""
+
+    TYPE: ClassVar[str] = "claim"
+    run: str
+    nonce: str          # the last chunk of its claimant token; the same when it asks again
+    host: str
+    pid: int
+    N: int              # agents in the claimant's scenario
+    want: int           # 0: any id; else the one asked for (exact) or hinted
+    exact: bool         # only ``want`` will do (``--id K``)
+    resume: list[int]   # ids whose checkpoint of this run it can resume
+
+
+@dataclass(frozen=True)
+class Grant:
+    """The supervisor's answer to a :class:`Claim`: ``agent`` is the id, 0 when refused."""
+
+    TYPE: ClassVar[str] = "grant"
+    run: str
+    nonce: str
+    agent: int
+    N: int              # agents of the supervisor's run
+    refused: str        # "" for a grant, else one of REFUSALS
+    resume: bool        # ``agent`` is one of the claim's ``resume`` ids: restore its checkpoint
+
+
+MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control, Claim, Grant)}
 # a status or control message is an envelope; its kind says which body the data is
 BODIES = {Status: STATUS_BODIES, Control: CONTROL_BODIES}
 CONTROL_KINDS = tuple(CONTROL_BODIES)
@@ -115,7 +151,7 @@ def _wire_fields(cls: type) -> set[str]:
 WIRE_FIELDS = {cls: _wire_fields(cls) for cls in MESSAGES.values()}
 
 
-def encode(msg: Event | Relay | Status | Control) -> bytes:
+def encode(msg: Event | Relay | Status | Control | Claim | Grant) -> bytes:
     """The one encoding: a msgpack map with ``v`` and ``type`` first; bodies as kind and data."""
     body = {"v": VERSION, "type": msg.TYPE}
     for f in fields(msg):
@@ -184,10 +220,18 @@ _STEP = fl.integer(0, fl.steps)
 _VEC_N = fl.vector(lambda ex: ex.n)
 _VEC_THETA = fl.vector(lambda ex: ex.theta_size)
 _KNOWN = fl.sequence(fl.boolean(), lambda ex: None if ex.N is None else ex.N - 1)
+_NONCE = fl.text(pattern=r"[0-9a-f]{16}")
+_TEXT = fl.text()
+_FLAG = fl.boolean()
+_POSITIVE = fl.integer(1)
+_REFUSED = fl.text(choices=("", *REFUSALS))
 
 
 def _check(msg: Any, ex: Expect) -> None:
     if isinstance(msg, Control):
+        return
+    if isinstance(msg, (Claim, Grant)):
+        _check_claiming(msg, ex)
         return
     _AGENT(msg.agent, ex, "agent")
     if ex.key_agent is not None and msg.agent != ex.key_agent:
@@ -202,6 +246,29 @@ def _check(msg: Any, ex: Expect) -> None:
         _VEC_N(msg.x0, ex, "x0")
         _VEC_THETA(msg.theta, ex, "theta")
         _KNOWN(msg.known, ex, "known")
+
+
+def _check_claiming(msg: Claim | Grant, ex: Expect) -> None:
+    """A claim or grant: its ids are checked against its own ``N`` (the two sides' N may
+    differ, and the refusal that says so must reach the agent)."""
+    _NONCE(msg.nonce, ex, "nonce")
+    _POSITIVE(msg.N, ex, "N")
+    own = fl.integer(0, msg.N)
+    if isinstance(msg, Claim):
+        _TEXT(msg.host, ex, "host")
+        _POSITIVE(msg.pid, ex, "pid")
+        own(msg.want, ex, "want")
+        _FLAG(msg.exact, ex, "exact")
+        if msg.exact and not msg.want:
+            raise RejectError("range", "want: an exact claim names its id (1..N), found 0")
+        fl.sequence(fl.integer(1, msg.N), max_size=lambda _lim: msg.N)(msg.resume, ex, "resume")
+        return
+    own(msg.agent, ex, "agent")
+    _REFUSED(msg.refused, ex, "refused")
+    _FLAG(msg.resume, ex, "resume")
+    if (msg.agent == 0) != bool(msg.refused):
+        raise RejectError("range", f"agent {msg.agent} with refused {msg.refused!r}: a grant "
+                          "names an id, a refusal none")
 
 
 class Inbox:

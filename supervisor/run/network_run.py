@@ -23,8 +23,10 @@ from protocol.model import PREDICTOR_RULES
 from transport.settings import agent_user
 from protocol.wire.bodies import Handshake, Ready, Start, Stop, Summary, Telemetry, data_of
 from protocol.fingerprint import fingerprint
-from protocol.wire.messages import Control, Expect, Inbox, Status, encode
+from protocol.errors import RejectError
+from protocol.wire.messages import Claim, Control, Expect, Inbox, Status, decode, encode
 from protocol.scenario import Scenario
+from supervisor.run.claims import Claims
 from supervisor.run.clock_check import measure
 from supervisor.view.dashboard import Dashboard, View
 from supervisor.run.endings import Interrupted, NotStarted, Signals, StartRefused, guarded
@@ -120,6 +122,10 @@ class Supervisor:
         # ways), so the handshake goes again, at most every HANDSHAKE_AGAIN_S
         self.handshaking = self.handshake_again = False
         self.handshake_again_at = 0.0
+        # the ids: granted to claims from the main loop, one after the other (claims.py); an
+        # id is held while its agent's token (the set the dashboard shows) or claimant's is live
+        self.claims = Claims(self.run, N, time.time, lambda k: k in self.view.alive,
+                             lambda: self.fleet.started, lambda line, echo: self.rec.log(line, echo=echo))
         self.link = connect(self.q.put)
         self.restarter = Restarter(self.launcher, self.fleet, self.rec, self._checkpoints(),
                                    self._agent_argv, self._watch) if opts.restart else None
@@ -147,7 +153,8 @@ class Supervisor:
             t0=p.t0, log_wall0=self.rec.wall_start, events_seen=p.events_seen,
             agents_lost=sorted(fleet.lost()), outages=[(a, b) for a, b in fleet.outages],
             restarts=self._restarts(), clocks=p.clocks, ending=p.ending, signal=p.signal,
-            ending_detail=p.ending_detail, rejected_at_supervisor=dict(self.inbox.rejected))
+            ending_detail=p.ending_detail, rejected_at_supervisor=dict(self.inbox.rejected),
+            claims=self.claims.counts())
 
     def _restarts(self) -> list[dict]:
         """What the supervisor saw of each restart, with what the restarted agent said of it."""
@@ -342,8 +349,8 @@ class Supervisor:
         ``batch``: after the first item, let more arrive for this long (never past the
         deadline) before taking them, so that a stream of telemetry is one wake-up a batch.
         """
-        due = self.fleet.next_deadline()
-        due = until if due is None else min(until, due)
+        due = min((t for t in (until, self.fleet.next_deadline(), self.claims.next_deadline())
+                   if t is not None))
         try:
             self._take(*self.q.get(timeout=max(0.0, due - time.time())))
         except queue.Empty:
@@ -360,6 +367,7 @@ class Supervisor:
             self._router(self.link.router_up())
         self.router_check = False
         self.fleet.tick()
+        self.claims.decide()  # the claims whose wait is over are refused
 
     def _take(self, tag: str, key: str, data: Any) -> None:
         if tag == "exit":
@@ -367,6 +375,9 @@ class Supervisor:
             return
         if tag == "router":
             self.router_check = True
+            return
+        if tag in ("claim", "claimant"):
+            self._on_claiming(tag, key, data)
             return
         parsed = keys.parse_agent_key(key)
         if parsed is None:
@@ -382,6 +393,19 @@ class Supervisor:
             self._on_live(parsed[1], data)
         else:
             self._on_event(parsed[1], data)
+
+    def _on_claiming(self, tag: str, key: str, data: Any) -> None:
+        """An id claim (its reply deferred to here, the main loop) or a claimant token."""
+        if tag == "claimant":
+            self.claims.token(keys.claimant_nonce(key), data)
+            return
+        try:
+            msg = decode(data.payload, self.inbox.expect, Claim)
+        except RejectError as exc:
+            self.inbox.count(exc.reason)
+            data.reject(str(exc))  # the claimant hears why, in one line
+            return
+        self.claims.claim(msg, lambda grant: data.answer(encode(grant)))
 
     def _on_exit(self, agent: int, pid: int) -> None:
         proc = self.launcher.procs.get(agent)
@@ -465,5 +489,6 @@ class Supervisor:
         return 0.0 if self.p.t0 is None else (wall - self.p.t0) * self.opts.scale
 
     def close(self) -> None:
+        self.claims.close()  # a claim still waiting hears that the run is over
         self.link.close()
         self.rec.close()

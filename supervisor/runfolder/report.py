@@ -41,6 +41,7 @@ def network_summary(r: RunResult) -> tuple[dict, np.ndarray | None, np.ndarray |
         "late_records": per("late"), "stale_records": per("stale"),
         "rejected": rejected, "rejected_per_agent": per("rejected", {}),
         "rejected_at_supervisor": dict(r.rejected_at_supervisor),
+        "claims": {"granted": r.claims.get("granted", 0), "refused": dict(r.claims.get("refused", {}))},
         "overruns": per("overruns"), "max_lag_s": per("max_lag"),
         "agents_lost": sorted(r.agents_lost), "steps_done": per("step"),
         "interrupted": r.ending == "interrupted", "final_step": int(x.shape[0] - 1) if x is not None else None,
@@ -214,6 +215,8 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
               f"{_fmt(net['consensus_error_final'], '.6e')}, reference {ref['consensus_error_final']:.6e}"
               + (f" (difference {net['consensus_error_diff']:.1e})" if "consensus_error_diff" in net else ""),
               f"- rejected messages by reason: {net['rejected'] or 'none'}",
+              f"- ids claimed at the join: {net['claims']['granted']} granted, refused by reason: "
+              f"{net['claims']['refused'] or 'none'}",
               f"- sequence gaps seen by receivers {sum(net['gaps'])}, refetched "
               f"{sum(net['refetched'])}, never recovered {sum(net['unrecovered'])}",
               f"- events equal to the reference: {net.get('events_equal_reference', 'n/a (incomplete run)')}",

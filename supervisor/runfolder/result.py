@@ -87,6 +87,8 @@ class RunResult:
     signal: str | None = None
     ending_detail: str | None = None
     rejected_at_supervisor: dict[str, int] = field(default_factory=dict)
+    # the agents' id claims: {"granted": n, "refused": {reason: n}} (supervisor/run/claims.py)
+    claims: dict = field(default_factory=dict)
 
     def status(self, agent: int) -> str:
         """From the agent's lifecycle: lost (liveliness gone without a summary), died (its
@@ -140,4 +142,4 @@ def from_summary(sc: Scenario, scenario_path: Path, out: Path, s: dict,
         outages=[(o["start"], o["end"]) for o in s["router_outages"]], restarts=list(s["restarts"]),
         clocks={int(k): v for k, v in s["clocks"].items()}, ending=ending, signal=s.get("signal"),
         ending_detail=s.get("ending_detail") or s.get("refused"),
-        rejected_at_supervisor=dict(s["rejected_at_supervisor"]))
+        rejected_at_supervisor=dict(s["rejected_at_supervisor"]), claims=dict(s.get("claims", {})))

@@ -107,13 +107,14 @@ def assert_gone(pids) -> None:
         assert state in ("Z", "X"), f"process {pid} is still running (state {state})"
 
 
-def assert_equal_to_reference(s: dict) -> None:
-    """A complete run: equal to the reference where no record was late, in consensus anyway.
+def assert_equal_to_reference(s: dict, steps: int = 2000) -> None:
+    """A complete run of ``steps`` steps (the paper's example: 2000): equal to the reference
+    where no record was late, in consensus anyway.
 
     A late record (a host stall, a slow link) changes the control applied meanwhile, so only a
     run without one must match the reference's events and final error.
     """
-    assert s["final_step"] == 2000
+    assert s["final_step"] == steps
     if sum(s["late_records"]) == 0:
         assert s["events"] == s["reference"]["events"]
         assert abs(s["consensus_error_final"] - s["reference"]["consensus_error_final"]) < 1e-9

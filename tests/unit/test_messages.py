@@ -6,7 +6,8 @@ import pytest
 from protocol.wire import keys
 from protocol.errors import RejectError
 from protocol.wire.bodies import Ready, Start, Stop
-from protocol.wire.messages import Control, Event, Expect, Inbox, Relay, Status, decode, encode
+from protocol.wire.messages import (VERSION, Claim, Control, Event, Expect, Grant, Inbox, Relay, Status,
+                                    decode, encode)
 
 EX = Expect("r1", None, 2, 10, 6)
 GOOD = Event("r1", 4, 3, 17, [0.5, -0.25], [0.125] * 10)
@@ -18,6 +19,10 @@ GOOD = Event("r1", 4, 3, 17, [0.5, -0.25], [0.125] * 10)
     Status("r1", 3, Ready("vm", 42, "0123456789abcdef")),
     Control("r1", Start(1.5, 4.0)),
     Control("r1", Stop("end")),
+    Claim("r1", "0123456789abcdef", "vm", 42, 6, 0, False, []),
+    Claim("r1", "0123456789abcdef", "vm", 42, 6, 3, True, [3]),
+    Grant("r1", "0123456789abcdef", 3, 6, "", True),
+    Grant("r1", "0123456789abcdef", 0, 10, "agents", False),
 ])
 def test_round_trip(msg):
     assert decode(encode(msg), EX, type(msg)) == msg
@@ -27,9 +32,10 @@ def test_round_trip(msg):
     (b"\xc1", "undecodable"),
     (msgpack.packb([1, 2, 3]), "undecodable"),
     (encode(GOOD) + b"\x01", "trailing"),
-    (msgpack.packb({"v": 2, "type": "event"}), "version"),
-    (msgpack.packb({"v": 1, "type": "nope"}), "type"),
-    (msgpack.packb({"v": 1, "type": "event", "run": "r1"}), "fields"),
+    (msgpack.packb({"v": 1, "type": "event"}), "version"),  # before ids were claimed
+    (msgpack.packb({"v": 3, "type": "event"}), "version"),
+    (msgpack.packb({"v": VERSION, "type": "nope"}), "type"),
+    (msgpack.packb({"v": VERSION, "type": "event", "run": "r1"}), "fields"),
     (encode(Event("r2", 4, 3, 17, [0.5, -0.25], [0.0] * 10)), "run"),
     (encode(Event("r1", 4, 3, 17, [0.5], [0.0] * 10)), "shape"),
     (encode(Event("r1", 4, 3, 17, [0.5, float("inf")], [0.0] * 10)), "non_finite"),
@@ -92,3 +98,30 @@ def test_inbox_fetched_records_count_as_refetched_and_duplicates_are_not_errors(
     assert box.event(4, ev[0], fetched=True) is None   # a query answers with what we have
     assert box.duplicates == 2 and box.rejected == {}
     assert box.event(4, ev[3]) is not None and box.gaps == 2
+
+
+NONCE = "0123456789abcdef"
+
+
+@pytest.mark.parametrize("msg,reason", [
+    (Claim("r1", "XYZ", "vm", 42, 6, 0, False, []), "range"),          # nonce not 16 hex
+    (Claim("r1", NONCE, "vm", 0, 6, 0, False, []), "range"),           # pid
+    (Claim("r1", NONCE, "vm", 42, 0, 0, False, []), "range"),          # N
+    (Claim("r1", NONCE, "vm", 42, 6, 7, False, []), "range"),          # want beyond its N
+    (Claim("r1", NONCE, "vm", 42, 6, 0, True, []), "range"),           # exact without an id
+    (Claim("r1", NONCE, "vm", 42, 6, 0, False, [0]), "range"),         # resume id 0
+    (Claim("r1", NONCE, "vm", 42, 2, 0, False, [1, 2, 1]), "shape"),   # more ids than N
+    (Claim("r1", NONCE, "vm", 42, 6, True, False, []), "field_type"),  # a bool for an int
+    (Claim("r1", NONCE, 7, 42, 6, 0, False, []), "field_type"),
+    (Grant("r1", NONCE, 0, 6, "", False), "range"),                    # no id, no reason
+    (Grant("r1", NONCE, 3, 6, "held", False), "range"),                # an id and a reason
+    (Grant("r1", NONCE, 0, 6, "nope", False), "range"),
+    (Grant("r1", NONCE, 7, 6, "", False), "range"),
+    (Grant("r2", NONCE, 3, 6, "", False), "run"),
+])
+def test_claims_and_grants_are_checked_against_their_own_N(msg, reason):
+    # a claim of a scenario with another N decodes: the refusal that says so must be sent
+    with pytest.raises(RejectError) as err:
+        decode(encode(msg), EX, type(msg))
+    assert err.value.reason == reason
+    assert decode(encode(Claim("r1", NONCE, "vm", 42, 10, 9, True, [9])), EX, Claim).want == 9
