@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 
 import zenoh
 
 from agent.args import Loader, options
-from agent.ids import join, new_nonce
+from agent.ids import join, new_nonce, speaks_as
 from agent.node import AgentNode, AgentOptions
 from agent.orphan import stop_with_parent
 from agent.connection import make_config, security
@@ -51,7 +52,9 @@ def main(conf: zenoh.Config, scenario: Scenario, opts: AgentOptions) -> int:
 def parse(argv: list[str], loader: Loader = load) -> tuple[zenoh.Config, Scenario, AgentOptions]:
     """The session configuration, scenario and options of a command line (agent/args.py)."""
     a, sc, opts = options(argv, loader)
-    extra = security(a.credentials, a.tls_ca, a.tls_cert, a.tls_key)
+    extra, user = security(a.credentials, a.tls_ca, a.tls_cert, a.tls_key)
+    if user is not None:
+        opts = replace(opts, wish=speaks_as(opts.wish, user))
     if a.rt_priority:
         sched.check(a.rt_priority)  # refused here, in one line, not at the start of the run
     if a.parent:

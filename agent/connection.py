@@ -18,9 +18,10 @@ def make_config(mode: str | None, connect: list[str], listen: list[str], config_
 
 
 def security(credentials: str | None, ca: str | None, cert: str | None,
-             key: str | None) -> list[tuple[str, str]]:
-    """Settings from ``--credentials FILE`` and the TLS files."""
+             key: str | None) -> tuple[list[tuple[str, str]], str | None]:
+    """Settings from ``--credentials FILE`` and the TLS files, and the credentials' user."""
     pairs = tls(ca, cert, key)
+    user = None
     if credentials:
         try:
             text = Path(credentials).read_text()
@@ -29,4 +30,4 @@ def security(credentials: str | None, ca: str | None, cert: str | None,
                              f"found {credentials!r} ({exc.strerror})") from None
         user, password = parse_credentials(text, "--credentials")
         pairs += client_credentials(user, password)
-    return pairs
+    return pairs, user

@@ -138,6 +138,21 @@ def refusal(g: Grant, w: Wish, run: str, N: int, scenario: str) -> str:
     }[g.refused]
 
 
+def speaks_as(w: Wish, user: str) -> Wish:
+    """The wish of an agent whose ``--credentials`` are ``user``'s: a secure router lets user
+    ``agentK`` speak as agent K alone (transport/settings.py), so K is the one id it can hold.
+    ValueError when ``--id`` names another."""
+    m = re.fullmatch(r"agent(\d+)", user)
+    if m is None:
+        return w
+    k = int(m.group(1))
+    if w.exact and w.want != k:
+        raise ValueError(f"--id {w.want}: the credentials are user {user}'s, whom the router "
+                         f"lets speak as agent {k} only")
+    return w if w.exact else Wish(k, True, tuple(i for i in w.resume if i == k),
+                                  f"id {k} from the credentials (user {user})")
+
+
 def wish_of(raw: int | str, resume: bool, restore: bool, folder: str | None, run: str, N: int,
             T: float, env: Mapping[str, str] = os.environ) -> Wish:
     """What to claim for ``--id RAW`` (an int or auto) with the checkpoint flags."""

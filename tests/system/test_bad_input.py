@@ -12,13 +12,14 @@ import zenoh
 from protocol.wire import keys
 from transport.config import free_port, make_config
 from transport.liveliness import live_tokens
-from tests.lib.runs import LIMITS, REPO, SCENARIOS, wait_for
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, jsonl_has, wait_for
 
 PAPER = str(SCENARIOS / "paper.toml")
 LIVE_RUN = "live-run-1"
+FULL_RUN = "full-run-1"
 
 
-def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str]]:
+def _cases(tmp: Path, live_port: int, full_port: int = 0) -> list[tuple[str, list[str], str]]:
     """(case, argv after 'etcnet', what the line must name)."""
     a_file = tmp / "a-file"
     a_file.write_text("x")
@@ -44,6 +45,15 @@ def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str]]:
         ("agent without endpoint", ["agent", PAPER, "--id", "1", "--run", "r"], "-e"),
         ("agent id out of range", ["agent", PAPER, "--id", "7", "--run", "r", "-e", "tcp/127.0.0.1:1"],
          "--id"),
+        ("agent id neither a number nor auto", ["agent", PAPER, "--id", "any", "--run", "r", "-e",
+                                                "tcp/127.0.0.1:1"], "--id"),
+        ("agent auto into a full run", ["agent", PAPER, "--id", "auto", "--run", FULL_RUN,
+                                        "-e", f"tcp/127.0.0.1:{full_port}"], "every id 1..6"),
+        ("agent id a live agent holds", ["agent", PAPER, "--id", "2", "--run", FULL_RUN,
+                                         "-e", f"tcp/127.0.0.1:{full_port}"], "--id 2"),
+        ("agent of a scenario with another N", ["agent", str(SCENARIOS / "ring10.toml"), "--id", "auto",
+                                                "--run", LIVE_RUN, "-e", f"tcp/127.0.0.1:{live_port}"],
+         "runs 6"),
         ("run id with wildcards", [*run, "--run-id", "a/b*"], "--run-id"),
         ("second supervisor on a live run", ["run", PAPER, "--external", "--run-id", LIVE_RUN,
                                              "-e", f"tcp/127.0.0.1:{live_port}",
@@ -87,13 +97,35 @@ def live_supervisor(tmp_path_factory):
         proc.wait(timeout=LIMITS.event)
 
 
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    """A run whose six agents all hold their ids: its supervisor launched them, and one step
+    lasts 10 s of wall time (scale 0.001), so it stays full while the cases run."""
+    port = free_port()
+    out = tmp_path_factory.mktemp("full") / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", PAPER, "--scale", "0.001",
+                             "--run-id", FULL_RUN, "-l", f"tcp/127.0.0.1:{port}", "--out", str(out)],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for agent in range(1, 7):
+            wait_for(jsonl_has(out / "lifecycle.jsonl", agent=agent, to="joined"), LIMITS.start,
+                     f"agent {agent} joined")
+        yield port
+    finally:
+        proc.terminate()
+        proc.wait(timeout=LIMITS.event)
+
+
 CASE_NAMES = [c[0] for c in _cases(Path("/tmp"), 0)]
 
 
 @pytest.mark.parametrize("case", CASE_NAMES)
-def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor):
+def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor, request):
     port, live_pid = live_supervisor
-    _, argv, named = next(c for c in _cases(tmp_path, port) if c[0] == case)
+    # only the cases that claim from it start the full run
+    full = request.getfixturevalue("full_run") if FULL_RUN in " ".join(
+        next(c for c in _cases(tmp_path, 0) if c[0] == case)[1]) else 0
+    _, argv, named = next(c for c in _cases(tmp_path, port, full) if c[0] == case)
     before = _ours()
     res = subprocess.run([sys.executable, "-m", "supervisor", *argv], cwd=REPO, capture_output=True,
                          text=True, timeout=LIMITS.command)

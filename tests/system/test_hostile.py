@@ -9,7 +9,7 @@ import pytest
 import zenoh
 
 from protocol.wire import keys
-from protocol.wire.messages import Event, encode
+from protocol.wire.messages import VERSION, Event, encode
 from transport.config import free_port, make_config
 from protocol.wire.messages import CONTROL_KINDS
 from tests.lib.runs import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, wait_for
@@ -29,7 +29,7 @@ def _hostile(run: str) -> dict[str, bytes]:
         "run": encode(Event(**{**good, "run": "someone-else"})),
         "trailing": encode(Event(**good)) + b"\x00",
         "version": msgpack.packb({"v": 99, "type": "event", **good}),
-        "fields": msgpack.packb({"v": 1, "type": "event", **good, "extra": 1}),
+        "fields": msgpack.packb({"v": VERSION, "type": "event", **good, "extra": 1}),
     }
 
 

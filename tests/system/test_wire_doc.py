@@ -24,7 +24,11 @@ SCENARIOS = REPO / "scenarios"
 FIELDS = {"event": ("run", "agent", "seq", "step", "x", "theta"),
           "relay": ("run", "agent", "round", "x0", "theta", "known"),
           "status": ("run", "agent", "kind", "data"),
-          "control": ("run", "kind", "data")}
+          "control": ("run", "kind", "data"),
+          "claim": ("run", "nonce", "host", "pid", "N", "want", "exact", "resume"),
+          "grant": ("run", "nonce", "agent", "N", "refused", "resume")}
+VERSION = 2  # docs/wire.md section 3
+REFUSALS = ("held", "full", "started", "agents", "token", "ended")  # section 8
 TOPIC_TYPE = {"event": "event", "handshake": "relay", "status": "status", "latest": "event",
               "clock": "status"}
 COUNTERS = ("step", "events", "late", "stale", "superseded", "overruns", "rejected", "gaps",
@@ -77,7 +81,7 @@ class Listener:
         else:
             raise Bad(f"key {key}")
         body = msgpack.unpackb(payload, raw=False, strict_map_key=True)  # trailing bytes raise
-        if not isinstance(body, dict) or body.get("v") != 1 or body.get("type") != want:
+        if not isinstance(body, dict) or body.get("v") != VERSION or body.get("type") != want:
             raise Bad(f"{key}: version or type")
         if set(body) - {"v", "type"} != set(FIELDS[want]) or body["run"] != self.run:
             raise Bad(f"{key}: fields or run")
@@ -114,6 +118,20 @@ class Listener:
         if set(data) != want:
             raise Bad(f"{kind}: keys {sorted(data)}")
         getattr(self, "body_" + kind, lambda d: None)(data)
+
+    def grant(self, key, payload, nonce):
+        """A reply to a claim (docs/wire.md sections 3.5 and 8)."""
+        if key != f"etcnet/{self.run}/supervisor/claim":
+            raise Bad(f"grant on {key}")
+        m = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+        if not isinstance(m, dict) or m.get("v") != VERSION or m.get("type") != "grant":
+            raise Bad("grant: version or type")
+        if set(m) - {"v", "type"} != set(FIELDS["grant"]) or m["run"] != self.run or m["nonce"] != nonce:
+            raise Bad("grant: fields, run or nonce")
+        if not (is_int(m["N"], 1) and is_int(m["agent"], 0, m["N"]) and m["refused"] in ("", *REFUSALS)
+                and isinstance(m["resume"], bool) and (m["agent"] == 0) == (m["refused"] != "")):
+            raise Bad(f"grant: {m}")
+        return m
 
     def body_ready(self, d):
         if not (isinstance(d["host"], str) and len(d["host"]) <= 255 and is_int(d["pid"], 1)):
@@ -207,14 +225,14 @@ def _next(q, timeout, what):
 
 
 def _encode(**fields):
-    return msgpack.packb({"v": 1, **fields}, use_bin_type=True)
+    return msgpack.packb({"v": VERSION, **fields}, use_bin_type=True)
 
 
 GOOD_EVENT = dict(type="event", run="r", agent=2, seq=3, step=7, x=[0.5, 1], theta=[0.0] * 4)
 
 
 @pytest.mark.parametrize("change", [
-    {"v": 2}, {"type": "relay"}, {"run": "other"}, {"agent": 3}, {"agent": True}, {"agent": 0},
+    {"v": 1}, {"v": 3}, {"type": "relay"}, {"run": "other"}, {"agent": 3}, {"agent": True}, {"agent": 0},
     {"seq": -1}, {"seq": 1.0}, {"step": 11}, {"x": [0.5]}, {"x": [0.5, math.nan]},
     {"theta": [0.0] * 5}, {"extra": 1}])
 def test_listener_rejects_what_the_document_rejects(change):
@@ -278,7 +296,9 @@ def test_listener_from_the_document_decodes_every_message(tmp_path):
     published = {m["seq"]: m for m, _ in msgs if m["type"] == "event" and m["agent"] == 1}
     assert all(msgpack.unpackb(data) == published[seq] for seq, data in probe.items())
     assert s["rejected_per_agent"][0] == {"query": 1}
-    assert s["rejected"] == {"query": 1} and s["rejected_at_supervisor"] == {}
+    # the listener's claims: into a full run, of another N, one that does not decode
+    assert s["claims"] == {"granted": N, "refused": {"agents": 1, "full": 1}}
+    assert s["rejected"] == {"query": 1} and s["rejected_at_supervisor"] == {"range": 1}
 
 
 def _collect(q, listener, session):
@@ -330,7 +350,30 @@ def _probe(session, listener):
     assert newest["seq"] >= seqs[-1]
     bad = get(f"{base}/latest?from=x", parse=False)
     assert len(bad) == 1 and bad[0].err is not None
+    _claim(session, listener)
     return {m["seq"]: data for m, data in kept}
+
+
+def _claim(session, listener):
+    """docs/wire.md section 8 against the running run: a claimant token, then claims."""
+    nonce = secrets.token_hex(8)
+    token = session.liveliness().declare_token(f"etcnet/{listener.run}/claimant/{nonce}")
+    try:
+        def ask(**claim):
+            body = {"type": "claim", "run": listener.run, "nonce": nonce, "host": "listener",
+                    "pid": 1, "N": listener.N, "want": 0, "exact": False, "resume": [], **claim}
+            return list(session.get(f"etcnet/{listener.run}/supervisor/claim",
+                                    payload=_encode(**body), timeout=30.0))
+
+        (full,) = ask()  # every id is held by the run's live agents: refused after its wait
+        assert listener.grant(str(full.ok.key_expr), full.ok.payload.to_bytes(), nonce)["refused"] == "full"
+        (other,) = ask(N=listener.N + 4)
+        m = listener.grant(str(other.ok.key_expr), other.ok.payload.to_bytes(), nonce)
+        assert (m["refused"], m["N"]) == ("agents", listener.N)
+        (bad,) = ask(want=listener.N + 1)  # beyond its own N: an error reply naming why
+        assert bad.ok is None and "want" in bad.err.payload.to_string()
+    finally:
+        token.undeclare()
 
 
 def _check_against_summary(msgs, s, N):

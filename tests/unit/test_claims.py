@@ -143,3 +143,15 @@ def test_id_values(text, value):
 def test_bad_id_values(text):
     with pytest.raises(ValueError):
         id_value(text)
+
+
+def test_credentials_of_agent_k_make_the_claim_k_and_refuse_another_id():
+    from agent.ids import speaks_as
+    from agent.options import Wish
+
+    assert speaks_as(Wish(0, False, (2, 5)), "agent5") == Wish(
+        5, True, (5,), "id 5 from the credentials (user agent5)")
+    assert speaks_as(Wish(5, True, ()), "agent5") == Wish(5, True, ())
+    assert speaks_as(Wish(0, False, ()), "robot") == Wish(0, False, ())
+    with pytest.raises(ValueError, match="--id 3: the credentials are user agent5's"):
+        speaks_as(Wish(3, True, ()), "agent5")
