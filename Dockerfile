@@ -7,9 +7,9 @@ WORKDIR /etcnet
 # dependencies first, in a layer of their own: a change of the sources does not reinstall them
 # (the install is editable, so the sources copied below are what runs)
 COPY pyproject.toml ./
-# (empty packages, named from pyproject.toml itself so that the list is written once)
+# (empty packages, named from pyproject.toml's find.include so that the list is written once)
 RUN touch README.md && python -c "import os, tomllib; [os.makedirs(p) or open(p + '/__init__.py', 'w') \
-    for p in tomllib.load(open('pyproject.toml', 'rb'))['tool']['setuptools']['packages']]" \
+    for p in (i.rstrip('*') for i in tomllib.load(open('pyproject.toml', 'rb'))['tool']['setuptools']['packages']['find']['include'])]" \
  && python -m venv /venv && /venv/bin/pip install --no-cache-dir -q -e .
 COPY README.md ./
 COPY protocol ./protocol

@@ -1,15 +1,17 @@
-# etcnet on Docker: a router, the six agents of a 6-agent scenario (the paper's example by
+# etcnet on Docker: a router, N agents (replicas of one service; the paper's example's six by
 # default) and the supervisor, one image (Dockerfile). Docker has no multicast: every session
 # connects to the router's endpoint explicitly.
 #
 #   docker compose up --build          (or docker-compose up --build, Compose 1.29)
+#   SCENARIO=scenarios/ring10.toml docker compose up --scale agent=10
 #
 # The supervisor decides when the run is over: at T it stops the agents (they exit 0), writes
 # the report to the 'runs' volume (/runs/$RUN_ID) and exits; the router serves this one run and
 # exits once the supervisor is gone, so 'up' returns by itself. An agent that crashes is started
 # again by Docker (restart: on-failure) and resumes from its checkpoint on the 'checkpoints'
 # volume (--resume). Variables (environment or .env), with their defaults:
-#   RUN_ID=compose  SCENARIO=scenarios/paper.toml  SCALE=1  RULE=predictor  INIT=relay
+#   RUN_ID=compose  SCENARIO=scenarios/paper.toml  AGENTS=6 (the scenario's N; or --scale agent=N)
+#   SCALE=1  RULE=predictor  INIT=relay
 #   ROUTER=tcp/router:7447 (the endpoint every session connects to; another host's router: docs/deployment.md)
 #   ROUTER_PUBLISH=127.0.0.1:7447 (where the host publishes the router's port; 0.0.0.0:7447 for other hosts)
 #   BASE=python:3.11-slim (the image to build on)  IMAGE=etcnet:latest (the image's tag)
@@ -43,41 +45,16 @@ services:
       timeout: 3s
       retries: 60
 
-  agent1:
+  agent:
+    # one service, N replicas: each claims an id at its join (--id auto; docs/wire.md section 8)
+    # and gets one no live agent holds; restarted by Docker, it gets its own back with its
+    # checkpoint. 'docker compose up --scale agent=N' with a SCENARIO of N agents.
     <<: *agent
-    command: ["etcnet", "agent", "${SCENARIO:-scenarios/paper.toml}", "--id", "1", "--run", "${RUN_ID:-compose}",
+    command: ["etcnet", "agent", "${SCENARIO:-scenarios/paper.toml}", "--id", "auto", "--run", "${RUN_ID:-compose}",
               "--rule", "${RULE:-predictor}", "--init", "${INIT:-relay}", "-e", "${ROUTER:-tcp/router:7447}",
               "--checkpoint", "/checkpoints", "--resume"]
-
-  agent2:
-    <<: *agent
-    command: ["etcnet", "agent", "${SCENARIO:-scenarios/paper.toml}", "--id", "2", "--run", "${RUN_ID:-compose}",
-              "--rule", "${RULE:-predictor}", "--init", "${INIT:-relay}", "-e", "${ROUTER:-tcp/router:7447}",
-              "--checkpoint", "/checkpoints", "--resume"]
-
-  agent3:
-    <<: *agent
-    command: ["etcnet", "agent", "${SCENARIO:-scenarios/paper.toml}", "--id", "3", "--run", "${RUN_ID:-compose}",
-              "--rule", "${RULE:-predictor}", "--init", "${INIT:-relay}", "-e", "${ROUTER:-tcp/router:7447}",
-              "--checkpoint", "/checkpoints", "--resume"]
-
-  agent4:
-    <<: *agent
-    command: ["etcnet", "agent", "${SCENARIO:-scenarios/paper.toml}", "--id", "4", "--run", "${RUN_ID:-compose}",
-              "--rule", "${RULE:-predictor}", "--init", "${INIT:-relay}", "-e", "${ROUTER:-tcp/router:7447}",
-              "--checkpoint", "/checkpoints", "--resume"]
-
-  agent5:
-    <<: *agent
-    command: ["etcnet", "agent", "${SCENARIO:-scenarios/paper.toml}", "--id", "5", "--run", "${RUN_ID:-compose}",
-              "--rule", "${RULE:-predictor}", "--init", "${INIT:-relay}", "-e", "${ROUTER:-tcp/router:7447}",
-              "--checkpoint", "/checkpoints", "--resume"]
-
-  agent6:
-    <<: *agent
-    command: ["etcnet", "agent", "${SCENARIO:-scenarios/paper.toml}", "--id", "6", "--run", "${RUN_ID:-compose}",
-              "--rule", "${RULE:-predictor}", "--init", "${INIT:-relay}", "-e", "${ROUTER:-tcp/router:7447}",
-              "--checkpoint", "/checkpoints", "--resume"]
+    deploy:
+      replicas: ${AGENTS:-6}
 
   supervisor:
     <<: *etcnet

@@ -43,6 +43,7 @@ COMMANDS = (
             "figures, Foxglove"),
     Command("compare", "compare", "two runs side by side: events, errors, settle times"),
     Command("delay-proxy", "delay_proxy", "a TCP proxy that delays every byte (tc netem stand-in)"),
+    Command("deploy", "deploy", "the manifests of a run for an orchestrator (k8s: Kubernetes)"),
 )
 
 

@@ -153,8 +153,9 @@ class Project:
         assert done.returncode == 0, f"{' '.join(cmd)}: exit {done.returncode}: {done.stderr[-3000:]}"
         return done.stdout
 
-    def up(self) -> None:
-        self.compose("up", "-d", "--no-build")
+    def up(self, *args: str) -> None:
+        """``up -d`` (``args``: e.g. ``--scale agent=10``)."""
+        self.compose("up", "-d", "--no-build", *args)
 
     def containers(self, service: str | None = None) -> list[str]:
         filters = ["--filter", f"label=com.docker.compose.project={self.name}"]
@@ -164,6 +165,12 @@ class Project:
 
     def inspect(self, container: str) -> dict:
         return json.loads(docker("inspect", container))[0]
+
+    def holder(self, agent: int) -> str:
+        """The agent container that was granted id ``agent`` (its log says so)."""
+        said = f"etcnet agent {agent}: id {agent} granted"
+        (found,) = [c for c in self.containers("agent") if said in docker("logs", c)]
+        return found
 
     def volume(self, name: str) -> Path:
         """Where the project's volume ``name`` lies on this host."""
@@ -178,3 +185,59 @@ class Project:
 
     def down(self) -> None:
         self.compose("down", "-v", "--remove-orphans")
+
+
+class Swarm:
+    """A single-node swarm on the engine for one test: ``docker swarm init``, and on
+    :meth:`close` every stack removed, ``docker swarm leave --force`` and the bridge the swarm
+    made (``docker_gwbridge``) removed, so that the engine is as it was found."""
+
+    def __init__(self, env: Docker) -> None:
+        self.env = env
+        self.networks = set(docker("network", "ls", "-q", "--filter", "name=docker_gwbridge").split())
+
+    def start(self) -> None:
+        if docker("info", "--format", "{{.Swarm.LocalNodeState}}") != "inactive":
+            raise DockerUnavailable("this engine is already in a swarm (not ours to leave)")
+        docker("swarm", "init", "--advertise-addr", "127.0.0.1")
+
+    def close(self) -> None:
+        docker("swarm", "leave", "--force", check=False)
+        if not self.networks:
+            docker("network", "rm", "docker_gwbridge", check=False)
+
+
+class Stack:
+    """One ``docker stack deploy`` of a stack file, named apart from a user's."""
+
+    def __init__(self, name: str, stack_file: Path, variables: dict[str, str]) -> None:
+        self.name, self.file = name, stack_file
+        self.vars = {"IMAGE": IMAGE, **variables}
+
+    def deploy(self) -> None:
+        done = subprocess.run(["docker", "stack", "deploy", "--resolve-image", "never", "-c",
+                               str(self.file), self.name], capture_output=True, text=True,
+                              timeout=180, env={**os.environ, **self.vars})
+        assert done.returncode == 0, done.stderr[-3000:]
+
+    def containers(self, service: str | None = None) -> list[str]:
+        label = (f"com.docker.swarm.service.name={self.name}_{service}" if service
+                 else f"com.docker.stack.namespace={self.name}")
+        return docker("ps", "-a", "-q", "--filter", f"label={label}").split()
+
+    def volume(self, name: str) -> Path:
+        return Path(docker("volume", "inspect", "-f", "{{.Mountpoint}}", f"{self.name}_{name}"))
+
+    def logs(self, service: str) -> str:
+        return docker("service", "logs", "--raw", f"{self.name}_{service}", check=False)
+
+    def remove(self) -> None:
+        """``docker stack rm``, then wait for its containers and network to go, and remove the
+        volumes the stack made (``stack rm`` keeps them)."""
+        docker("stack", "rm", self.name, check=False)
+        wait_for(lambda: not self.containers() and not docker(
+            "network", "ls", "-q", "--filter", f"label=com.docker.stack.namespace={self.name}"),
+            120, f"stack {self.name}'s containers and network to go", poll=0.2)
+        for v in docker("volume", "ls", "-q", "--filter",
+                        f"label=com.docker.stack.namespace={self.name}").split():
+            docker("volume", "rm", v)

@@ -1,4 +1,5 @@
-"""docker-compose.yml, Dockerfile and .dockerignore, checked statically (tests/test_docker.py runs them).
+"""docker-compose.yml, the Swarm stack, Dockerfile and .dockerignore, checked statically
+(tests/system/test_docker.py runs them).
 
 Compose variables (``${RUN_ID:-compose}``) are read with their defaults, as ``docker compose``
 does with an empty environment.
@@ -39,15 +40,18 @@ def compose(compose_file):
     return compose_file["services"]
 
 
-def test_every_agent_has_a_service_with_a_valid_command(compose, monkeypatch):
+def test_one_agent_service_of_n_replicas_with_valid_commands(compose, monkeypatch):
     monkeypatch.chdir(REPO)  # the image's working directory holds scenarios/
-    ids, runs, rules = set(), set(), set()
+    monkeypatch.delenv("ETCNET_ID", raising=False)
+    replicas, runs, rules = {}, set(), set()
     for name, svc in compose.items():
         cmd = svc["command"]
         assert cmd[0] == "etcnet", name
         if cmd[1] == "agent":
             _conf, sc, opts = parse_agent(cmd[2:])
-            ids.add(opts.agent_id)
+            # every replica claims an id at its join: none is written down here
+            assert opts.wish.exact is False and opts.agent_id == 0, name
+            replicas[name] = svc["deploy"]["replicas"]
             runs.add(opts.run)
             rules.add((sc.trigger.rule, sc.init))
             assert _endpoints(cmd) == [f"tcp/router:{ROUTER_PORT}"], name
@@ -63,7 +67,7 @@ def test_every_agent_has_a_service_with_a_valid_command(compose, monkeypatch):
                 assert args.cmd == "router"
                 assert args.listen == [f"tcp/0.0.0.0:{ROUTER_PORT}"]
                 runs.add(args.exit_after_run)  # it ends with this run's supervisor
-    assert ids == set(range(1, scenario.N + 1))
+    assert {k: int(v) for k, v in replicas.items()} == {"agent": scenario.N}  # a plain 'up' runs the default scenario
     assert len(runs) == 1, runs
     assert len(rules) == 1, rules  # agents and supervisor agree on the rule and the init
 
@@ -115,7 +119,33 @@ def test_the_image_holds_every_package_of_the_project():
     # a package missing from the image installs (the layer makes empty ones) but fails at run time
     import tomllib
 
-    packages = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    found = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    packages = [p.rstrip("*") for p in found["find"]["include"]]  # "protocol*": it and its subpackages
+    assert packages
     text = (REPO / "Dockerfile").read_text()
     missing = [p for p in packages if f"COPY {p} ./{p}" not in text]
     assert not missing, f"Dockerfile copies no {missing}"
+
+
+def _stack():
+    return defaults(yaml.safe_load((REPO / "deploy" / "swarm" / "etcnet.yml").read_text()))
+
+
+def test_the_swarm_stack_runs_the_same_roles_with_a_slot_as_hint(monkeypatch):
+    monkeypatch.chdir(REPO)
+    monkeypatch.delenv("ETCNET_ID", raising=False)
+    services = _stack()["services"]
+    assert set(services) == {"router", "agent", "supervisor"}
+    assert {svc["image"] for svc in services.values()} == {"etcnet:latest"}
+    agent, sup = services["agent"], services["supervisor"]
+    _conf, sc, opts = parse_agent(agent["command"][2:])
+    args = supervisor_parser("run")[0].parse_args(sup["command"][1:])
+    assert int(agent["deploy"]["replicas"]) == sc.N == load(REPO / args.scenario).N
+    assert opts.wish.exact is False and agent["environment"]["SLOT"] == "{{.Task.Slot}}"
+    assert args.external and opts.run == args.run_id == services["router"]["command"][-1]
+    assert _endpoints(agent["command"]) == _endpoints(sup["command"]) == [f"tcp/router:{ROUTER_PORT}"]
+    # the supervisor runs once; a crashed agent or router is started again and resumes
+    assert sup["deploy"]["restart_policy"]["condition"] == "none"
+    assert agent["deploy"]["restart_policy"]["condition"] == "on-failure"
+    assert "--resume" in agent["command"] and "checkpoints:/checkpoints" in agent["volumes"]
+    assert args.out == f"/runs/{args.run_id}" and "runs:/runs" in sup["volumes"]

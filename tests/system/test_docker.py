@@ -1,4 +1,5 @@
-"""docker-compose.yml for real: router, six agent containers and the supervisor on one engine.
+"""docker-compose.yml and the Swarm stack for real: router, N agent containers (replicas of
+one service, ids claimed at the join) and the supervisor on one engine.
 
 A Docker daemon is started when none runs (and stopped by its PID after), the local base image
 is built once per machine (no image registry is reachable here: Debian from debootstrap) and the
@@ -15,11 +16,11 @@ import pytest
 
 from protocol.reference import simulate
 from protocol.scenario import load
-from tests.lib.runs import SCENARIOS, telemetry_past, wait_for
-from tests.lib.dockerenv import Docker, DockerUnavailable, Project, docker_processes
+from tests.lib.runs import REPO, SCENARIOS, assert_equal_to_reference, telemetry_past, wait_for
+from tests.lib.dockerenv import Docker, DockerUnavailable, Project, Stack, Swarm, docker, docker_processes
+from transport.config import free_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.docker]
-AGENTS = [f"agent{i}" for i in range(1, 7)]
 
 
 @pytest.fixture(scope="module")
@@ -42,18 +43,20 @@ def engine(tmp_path_factory):
 
 
 @contextmanager
-def _running(engine: Docker, run_id: str, scale: str):
-    """The compose project up; on leaving: every container's final state, down -v, as before."""
+def _running(engine: Docker, run_id: str, scale: str, *up: str, **variables: str):
+    """The compose project up; on leaving: every container's final state (by container name),
+    down -v, as before."""
     before, procs = engine.state(), docker_processes()
-    project = Project(engine, f"etcnetci{os.getpid()}{run_id}", {"RUN_ID": run_id, "SCALE": scale})
+    project = Project(engine, f"etcnetci{os.getpid()}{run_id}",
+                      {"RUN_ID": run_id, "SCALE": scale, **variables})
     states: dict[str, dict] = {}
     try:
-        project.up()
+        project.up(*up)
         yield project, states
         for c in project.containers():
             project.wait(c, timeout=60)  # the router exits once the supervisor is gone
             info = project.inspect(c)
-            states[info["Config"]["Labels"]["com.docker.compose.service"]] = info
+            states[info["Name"].lstrip("/")] = info
     finally:
         project.down()
     assert engine.state() == before, "containers, volumes or networks left behind"
@@ -61,9 +64,21 @@ def _running(engine: Docker, run_id: str, scale: str):
     wait_for(lambda: not docker_processes() - procs, 30, "every container process to exit")
 
 
-def _wait_supervisor(project: Project) -> None:
+def _wait_supervisor(project: Project, also: str | None = None) -> None:
+    """The supervisor's exit 0; else its log (and the container ``also``'s) in the failure."""
     (sup,) = project.containers("supervisor")
-    assert project.wait(sup, timeout=240) == 0, project.logs()[-5000:]
+    if project.wait(sup, timeout=240) != 0:
+        extra = docker("logs", also, check=False)[-3000:] if also else ""
+        raise AssertionError(project.logs()[-5000:] + "\n" + extra)
+
+
+def _services(states: dict[str, dict]) -> dict[str, int]:
+    """How many containers each service had."""
+    out: dict[str, int] = {}
+    for info in states.values():
+        name = info["Config"]["Labels"]["com.docker.compose.service"]
+        out[name] = out.get(name, 0) + 1
+    return out
 
 
 def _summary(project: Project, run_id: str) -> tuple[dict, str]:
@@ -80,7 +95,9 @@ def test_compose_up_runs_the_paper_example_equal_to_the_reference(engine, capsys
         _wait_supervisor(project)
         s, report = _summary(project, run_id)
     took = time.monotonic() - began
-    assert sorted(states) == sorted(["router", "supervisor", *AGENTS])
+    # a plain 'up': the agent service's six replicas, each with its own id
+    assert _services(states) == {"router": 1, "supervisor": 1, "agent": 6}
+    assert s["claims"] == {"granted": 6, "refused": {}}
     for name, info in states.items():
         assert info["State"]["ExitCode"] == 0 and info["RestartCount"] == 0, name
     ref, _ = simulate(load(SCENARIOS / "paper.toml"))
@@ -106,16 +123,16 @@ def test_agent_container_killed_comes_back_by_its_restart_policy_and_resumes(eng
         folder = project.volume("runs") / run_id
         wait_for(telemetry_past(folder, 1000, agent=5), 120, "agent 5 past step 1000")
         assert (project.volume("checkpoints") / "agent5.ckpt").exists()
-        (victim,) = project.containers("agent5")
+        victim = project.holder(5)
         # a crash, not a stop: 'docker kill' marks a container stopped by hand, and Docker never
         # restarts those; SIGKILL to its process from the host is a crash its policy answers
         os.kill(project.inspect(victim)["State"]["Pid"], signal.SIGKILL)
-        _wait_supervisor(project)
+        _wait_supervisor(project, victim)
         s, report = _summary(project, run_id)
         log = (folder / "log.txt").read_text()
     for name, info in states.items():
         assert info["State"]["ExitCode"] == 0, name
-        assert info["RestartCount"] == (1 if name == "agent5" else 0), name
+        assert info["RestartCount"] == (1 if info["Id"].startswith(victim) else 0), name
     assert s["final_step"] == 2000 and s["agents_lost"] == []
     assert all(s["steps_done"][i] == 2000 for i in range(6))
     (r,) = s["restarts"]
@@ -131,3 +148,63 @@ def test_agent_container_killed_comes_back_by_its_restart_policy_and_resumes(eng
               f"{r['back_after_s']:.3f} s, first record after {r['first_record_after_s']:.3f} s, "
               f"resumed from step {r['checkpoint_step']} at {r['resumed_step']}; final error "
               f"{s['consensus_error_final']:.3e}")
+
+
+def test_compose_scale_10_runs_ring10_equal_to_the_reference(engine, capsys):
+    run_id = "ring10"
+    began = time.monotonic()
+    with _running(engine, run_id, "1", "--scale", "agent=10",
+                  SCENARIO="scenarios/ring10.toml") as (project, states):
+        _wait_supervisor(project)
+        s, _ = _summary(project, run_id)
+    took = time.monotonic() - began
+    assert _services(states) == {"router": 1, "supervisor": 1, "agent": 10}
+    for name, info in states.items():
+        assert info["State"]["ExitCode"] == 0 and info["RestartCount"] == 0, name
+    assert s["claims"] == {"granted": 10, "refused": {}} and s["agents_lost"] == []
+    assert s["agent_status"] == ["complete"] * 10
+    assert_equal_to_reference(s, steps=3000)
+    with capsys.disabled():
+        print(f"\ncompose --scale agent=10 (ring10, scale 1): up to down {took:.1f} s; events "
+              f"{s['events']} (reference {s['reference']['events']}), late "
+              f"{sum(s['late_records'])}, load {open('/proc/loadavg').read().split()[0]}")
+
+
+def test_swarm_stack_on_a_single_node_equals_the_reference_and_leaves_nothing(engine, capsys):
+    run_id = "swarm"
+    before, procs = engine.state(), docker_processes()
+    swarm = Swarm(engine)
+    try:
+        swarm.start()
+    except DockerUnavailable as exc:
+        pytest.skip(str(exc))
+    began = time.monotonic()
+    stack = Stack(f"etcnetci{os.getpid()}", REPO / "deploy" / "swarm" / "etcnet.yml",
+                  {"RUN_ID": run_id, "SCALE": "0.5", "ROUTER_PUBLISH": str(free_port())})
+    try:
+        stack.deploy()
+        sup = wait_for(lambda: stack.containers("supervisor"), 120, "the supervisor's task")[0]
+        code = int(docker("wait", sup, timeout=300))
+        assert code == 0, stack.logs("supervisor")[-3000:]
+        folder = stack.volume("runs") / run_id
+        s = json.loads((folder / "summary.json").read_text())
+        agents = stack.logs("agent")
+        for c in stack.containers():  # router and agents end by themselves
+            assert int(docker("wait", c, timeout=60)) == 0, c
+    finally:
+        try:
+            stack.remove()
+        finally:
+            swarm.close()
+    took = time.monotonic() - began
+    assert docker("info", "--format", "{{.Swarm.LocalNodeState}}") == "inactive"
+    assert engine.state() == before, "containers, volumes or networks left behind"
+    wait_for(lambda: not docker_processes() - procs, 30, "every container process to exit")
+    assert s["claims"] == {"granted": 6, "refused": {}} and s["agents_lost"] == []
+    assert s["agent_status"] == ["complete"] * 6
+    assert_equal_to_reference(s)
+    assert "preferred id" in agents and "(SLOT " in agents  # the task slot, a hint
+    with capsys.disabled():
+        print(f"\nswarm stack (single node, scale 0.5): deploy to rm {took:.1f} s; events "
+              f"{s['events']} (reference {s['reference']['events']}), late "
+              f"{sum(s['late_records'])}, load {open('/proc/loadavg').read().split()[0]}")
