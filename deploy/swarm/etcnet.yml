@@ -15,7 +15,7 @@
 # Variables (the environment of 'docker stack deploy'), with their defaults:
 #   RUN_ID=swarm  SCENARIO=scenarios/paper.toml  AGENTS=6 (the scenario's N)  SCALE=1
 #   RULE=predictor  INIT=relay  IMAGE=etcnet:latest
-#   ROUTER_PUBLISH=7447 (the router's port on every node, for agents started elsewhere)
+#   ROUTER_PUBLISH=7447 (the router's port on its node, for agents started elsewhere)
 version: "3.8"
 
 x-task: &task
@@ -25,10 +25,14 @@ services:
   router:
     <<: *task
     command: ["etcnet", "router", "-l", "tcp/0.0.0.0:7447", "--exit-after-run", "${RUN_ID:-swarm}"]
+    # its task's own address by DNS (dnsrr), no virtual IP: the routing mesh's IPVS is not there
+    # on every host (measured here: "No route to host" through the VIP, the task's address fine),
+    # and the sessions are long-lived TCP anyway. So the port is published on its node (host mode)
     ports:
-      - "${ROUTER_PUBLISH:-7447}:7447"
+      - {target: 7447, published: "${ROUTER_PUBLISH:-7447}", protocol: tcp, mode: host}
     deploy:
       replicas: 1
+      endpoint_mode: dnsrr
       restart_policy: {condition: on-failure}
 
   agent:

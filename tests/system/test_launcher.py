@@ -44,7 +44,7 @@ def test_bad_command_line_exit_code_and_log(launcher):
     launcher.spawn(1, _argv(9))
     wait_for(lambda: launcher.dead(), LIMITS.event, "agent 1 exited")
     assert launcher.dead() == {1: 2}
-    assert "--id: expected 1..6, found 9" in (launcher.logs / "agent-1.log").read_text()
+    assert "--id: expected 1..6 or auto, found 9" in (launcher.logs / "agent-1.log").read_text()
 
 
 def test_shutdown_ladder_sigterm_then_respawn(launcher):
