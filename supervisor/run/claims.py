@@ -74,9 +74,11 @@ class Claims:
 
     def decide(self) -> None:
         """Answer every waiting claim that can be answered now, in arrival order."""
-        now, waiting = self.clock(), []
+        if not self.pending:
+            return
+        now, waiting, held = self.clock(), [], self._held()
         for p in self.pending:
-            grant = self._try(p.claim, last=now >= p.deadline)
+            grant = self._try(p.claim, now >= p.deadline, held)
             if grant is None:
                 waiting.append(p)
             else:
@@ -98,13 +100,14 @@ class Claims:
         return {"granted": len(self.granted_to), "refused": dict(sorted(self.refused.items()))}
 
     # ---- deciding -----------------------------------------------------------------------
-    def held(self, agent: int) -> bool:
-        """Whether a live agent holds ``agent``: its claimant token, or its own token."""
-        return self.agent_live(agent) or any(
-            k == agent and nonce in self.tokens for nonce, k in self.holders.items())
+    def _held(self) -> set[int]:
+        """The ids a live agent holds: by its claimant token, or by its own token."""
+        return ({k for nonce, k in self.holders.items() if nonce in self.tokens}
+                | {k for k in range(1, self.N + 1) if self.agent_live(k)})
 
-    def _try(self, c: Claim, last: bool) -> Grant | None:
-        """The answer to ``c`` now, or None to let it wait (``last``: its wait is over)."""
+    def _try(self, c: Claim, last: bool, held: set[int]) -> Grant | None:
+        """The answer to ``c`` now, or None to let it wait (``last``: its wait is over);
+        ``held`` gains the id granted."""
         if c.N != self.N:
             return self._refusal(c, "agents")
         if c.nonce in self.holders:  # asked again: the reply to its first claim was lost
@@ -112,17 +115,18 @@ class Claims:
             return Grant(self.run, c.nonce, agent, self.N, "", agent in c.resume)
         if c.nonce not in self.tokens:
             return self._refusal(c, "token") if last else None
-        agent, reason = self._choose(c)
+        agent, reason = self._choose(c, held)
         if agent:
+            held.add(agent)
             # whoever had it before is gone (else it would be held): its nonce no longer counts
             self.holders = {n: k for n, k in self.holders.items() if k != agent}
             self.holders[c.nonce] = agent
             return Grant(self.run, c.nonce, agent, self.N, "", agent in c.resume)
         return self._refusal(c, reason) if last else None
 
-    def _choose(self, c: Claim) -> tuple[int, str]:
+    def _choose(self, c: Claim, held: set[int]) -> tuple[int, str]:
         """``(id, "")`` for ``c``, or ``(0, why not)``."""
-        free = [k for k in range(1, self.N + 1) if not self.held(k)]
+        free = [k for k in range(1, self.N + 1) if k not in held]
         if c.exact:
             return (c.want, "") if c.want in free else (0, "held")
         resumable = [k for k in c.resume if k in free]

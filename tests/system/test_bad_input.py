@@ -84,8 +84,10 @@ def live_supervisor(tmp_path_factory):
     """An external supervisor waiting for agents of LIVE_RUN, with its embedded router."""
     port = free_port()
     out = tmp_path_factory.mktemp("live") / "run"
+    # it waits for agents as long as the module's cases take (the default join timeout is 60 s)
     proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", PAPER, "--external",
-                             "--run-id", LIVE_RUN, "-l", f"tcp/127.0.0.1:{port}", "--out", str(out)],
+                             "--run-id", LIVE_RUN, "-l", f"tcp/127.0.0.1:{port}", "--out", str(out),
+                             "--join-timeout", "3600"],
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         with zenoh.open(make_config("client", [f"tcp/127.0.0.1:{port}"], [], None, [])) as s:
@@ -113,7 +115,7 @@ def full_run(tmp_path_factory):
         yield port
     finally:
         proc.terminate()
-        proc.wait(timeout=LIMITS.event)
+        proc.wait(timeout=LIMITS.run)  # it stops its agents and writes its report first
 
 
 CASE_NAMES = [c[0] for c in _cases(Path("/tmp"), 0)]
