@@ -100,26 +100,37 @@ def join(claimant: Claiming, nonce: str, N: int, opts: AgentOptions, scenario: s
         say(w.why)
     claim = Claim(opts.run, nonce, socket.gethostname(), os.getpid(), N, w.want, w.exact,
                   list(w.resume))
-    while True:
-        claimant.wait_supervisor(SAY_EVERY_S, say)
-        reply = claimant.ask(encode(claim), CLAIM_TIMEOUT_S)
-        if reply is not None:
-            break
-        say(f"no answer to the claim in {CLAIM_TIMEOUT_S:g} s; asking again")
-    if isinstance(reply, str):
-        raise ClaimRefused(f"the supervisor of run {opts.run} rejected the claim: {reply}")
-    try:
-        grant = decode(reply, Expect(opts.run), Grant)
-    except RejectError as exc:
-        raise ClaimRefused(f"the supervisor of run {opts.run} answered the claim with a "
-                           f"message this agent rejects ({exc})") from None
-    if grant.nonce != nonce:
-        raise ClaimRefused(f"the supervisor of run {opts.run} answered another claim "
-                           f"({grant.nonce}, ours {nonce})")
+    grant = _grant(_ask(claimant, encode(claim), say), nonce, opts.run)
     if grant.refused:
         raise ClaimRefused(refusal(grant, w, opts.run, N, scenario))
     claimant.granted()
     return replace(opts, agent_id=grant.agent, restore=grant.resume)
+
+
+def _ask(claimant: Claiming, payload: bytes, say: Callable[[str], None]) -> bytes | str:
+    """The supervisor's reply to the claim, asked once it is here and again (the same claim)
+    only when no answer came in CLAIM_TIMEOUT_S."""
+    while True:
+        claimant.wait_supervisor(SAY_EVERY_S, say)
+        reply = claimant.ask(payload, CLAIM_TIMEOUT_S)
+        if reply is not None:
+            return reply
+        say(f"no answer to the claim in {CLAIM_TIMEOUT_S:g} s; asking again")
+
+
+def _grant(reply: bytes | str, nonce: str, run: str) -> Grant:
+    """The grant in ``reply``, strictly decoded; ClaimRefused if there is none to read."""
+    if isinstance(reply, str):
+        raise ClaimRefused(f"the supervisor of run {run} rejected the claim: {reply}")
+    try:
+        grant = decode(reply, Expect(run), Grant)
+    except RejectError as exc:
+        raise ClaimRefused(f"the supervisor of run {run} answered the claim with a message "
+                           f"this agent rejects ({exc})") from None
+    if grant.nonce != nonce:
+        raise ClaimRefused(f"the supervisor of run {run} answered another claim "
+                           f"({grant.nonce}, ours {nonce})")
+    return grant
 
 
 def refusal(g: Grant, w: Wish, run: str, N: int, scenario: str) -> str:

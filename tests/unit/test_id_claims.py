@@ -1,6 +1,8 @@
 """Ids claimed at the join: the supervisor's decisions (supervisor/run/claims.py) and the
 agent's hints and checkpoints (agent/ids.py), in process on a fake clock."""
 
+import re
+
 import pytest
 
 from agent.ids import hint, id_value
@@ -155,3 +157,64 @@ def test_credentials_of_agent_k_make_the_claim_k_and_refuse_another_id():
     assert speaks_as(Wish(0, False, ()), "robot") == Wish(0, False, ())
     with pytest.raises(ValueError, match="--id 3: the credentials are user agent5's"):
         speaks_as(Wish(3, True, ()), "agent5")
+
+
+class FakeClaimant:
+    """transport/claimant.py's Claimant with the replies given in advance."""
+
+    def __init__(self, *replies):
+        self.replies, self.asked, self.released = list(replies), [], False
+
+    def wait_supervisor(self, every, say):
+        pass
+
+    def ask(self, payload, timeout):
+        self.asked.append(payload)
+        return self.replies.pop(0)
+
+    def granted(self):
+        self.released = True
+
+
+def _join(claimant, wish):
+    from agent.ids import join
+    from agent.options import AgentOptions
+
+    said = []
+    opts = join(claimant, NONCE, 6, AgentOptions(0, "r", wish=wish), "scenario paper", said.append)
+    return opts, said
+
+
+NONCE = "00000000000000aa"
+
+
+def test_join_asks_the_same_claim_again_after_no_answer_and_takes_the_grant():
+    from agent.options import Wish
+    from protocol.wire.messages import Grant, encode
+
+    c = FakeClaimant(None, encode(Grant("r", NONCE, 4, 6, "", True)))
+    opts, said = _join(c, Wish(4, False, (4,), "preferred id 4 (SLOT 4)"))
+    assert (opts.agent_id, opts.restore, c.released) == (4, True, True)
+    assert len(c.asked) == 2 and c.asked[0] == c.asked[1]  # one claim, one nonce
+    assert said == ["preferred id 4 (SLOT 4)", "no answer to the claim in 30 s; asking again"]
+
+
+@pytest.mark.parametrize("reply,line", [
+    ("want: expected 0..6, found 9", "rejected the claim: want: expected 0..6"),
+    (b"\xc1", "a message this agent rejects"),
+    ("grant-of-another", "answered another claim"),
+    ("refused-held", "--id 2: agent 2 of run r is held by a live agent"),
+    ("refused-agents", "scenario paper: 6 agents, but the supervisor of run r runs 10"),
+])
+def test_join_says_in_one_line_why_it_has_no_id(reply, line):
+    from agent.ids import ClaimRefused
+    from agent.options import Wish
+    from protocol.wire.messages import Grant, encode
+
+    reply = {"grant-of-another": encode(Grant("r", "0" * 16, 2, 6, "", False)),
+             "refused-held": encode(Grant("r", NONCE, 0, 6, "held", False)),
+             "refused-agents": encode(Grant("r", NONCE, 0, 10, "agents", False))}.get(reply, reply)
+    c = FakeClaimant(reply)
+    with pytest.raises(ClaimRefused, match=re.escape(line)):
+        _join(c, Wish(2, True, ()))
+    assert not c.released
