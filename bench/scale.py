@@ -1,7 +1,7 @@
-"""Scale: launch time, CPU per agent-step and overruns of real runs, beside the floor loop.
+"""Scale: launch time, CPU per agent-step, overruns and deliveries of real runs, beside the floor.
 
 Usage: python bench/scale.py [--sizes 6,20,50,100,200] [--T 4] [--scale 1] [--clean 0.25,0.5,1,2]
-                             [--repeat 1] [--rt-priority P]
+                             [--repeat 1] [--rt-priority P] [--load quiet,events] [--rate 1.5]
 
 For each N (the paper's example for 6, random digraphs with a spanning tree otherwise), one
 ``etcnet run`` at ``--scale``: seconds from launch to the start (t0), CPU per agent-step in the
@@ -16,6 +16,18 @@ then its floor), every pair on its own row, and a median row after them (this ma
 per step moves by up to 2x from one minute to the next, the floor's as much as the runs').
 With ``--rt-priority P``, the agents' real-time phase (``etcnet run --rt-priority P``) and the
 floor processes run under SCHED_FIFO at P.
+
+``--load`` says which scenario families run per N: ``quiet`` (the above: few or no events in
+T) and ``events`` (a random digraph of N agents whose threshold gives about ``--rate`` events
+per agent per second, c1 found with the reference simulator: bench/loads.py). Beside an
+``events`` run the floor sends too (``bench/floor.py --plan``): each floor process puts a
+payload of the encoded size of a record at that N, at its agent's event steps of the
+reference run, to its agent's in-neighbours' keys, put as the records are, and its deliveries
+are held against the same deadlines. A second table gives every load's deliveries: events per
+second, deliveries, late (the agents' count: applied after their due boundary), after the
+deadline (arrival stamp past it), arrival minus deadline over every delivery (p50, p99, max),
+arrival minus publish (p99), the senders' publish lag (p99), and the same for the floor, with
+the agents' late count and p99s as ratios to the floor's (bench/deliveries.py).
 """
 
 from __future__ import annotations
@@ -32,10 +44,15 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from agent.runtime import phase_offset  # noqa: E402
+from bench.deliveries import deliveries, floor_deliveries  # noqa: E402
+from bench.loads import record_size, with_events  # noqa: E402
 from bench.realtime import paper, random_scenario, run_ns  # noqa: E402
 from supervisor.session import free_port  # noqa: E402
 
 H = 0.01
+# the floor processes start this long after the last said it was ready
+FLOOR_LEAD_S = 0.5
 
 
 def cpu_of(pids: list[int]) -> float:
@@ -102,34 +119,71 @@ def real_run(text: str, N: int, scale: float, T: float, tmp: Path, rt_priority: 
                  max_lag_ms=1e3 * max(v or 0 for v in s["max_lag_s"]),
                  equal=s.get("events_equal_reference"),
                  lost=len(s["agents_lost"]), agent_steps=N * round(T / H))
+        if (out / "agent_summaries.jsonl").exists():
+            r["deliveries"] = deliveries(out)
     return r
 
 
-def floor_run(N: int, scale: float, T: float, rt_priority: int = 0) -> dict:
+def floor_plan(loaded, scale: float) -> dict:
+    """What each floor process sends and listens to beside a run of ``loaded`` (bench/floor.py)."""
+    sc, step_wall = loaded.scenario, H / scale
+    return {"size": record_size(sc), "delay": sc.run.delay, "agents": {
+        str(i + 1): {"events": steps, "in": [j + 1 for j in sc.graph.in_neighbours(i)],
+                     "offset": phase_offset(i + 1, sc.N) * step_wall}
+        for i, steps in enumerate(loaded.event_steps)}}
+
+
+def floor_run(N: int, scale: float, T: float, rt_priority: int = 0, plan: dict | None = None,
+              tmp: Path | None = None) -> dict:
     port = free_port()
     router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", f"tcp/127.0.0.1:{port}"],
                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
+    procs: list[subprocess.Popen] = []
     try:
         assert "listening" in router.stdout.readline(), "router did not start"
         wall, steps = T / scale, round(T / H)
-        t0 = time.time() + 2.0 + 0.05 * N   # every floor process is open by then
-        procs = [subprocess.Popen([sys.executable, str(REPO / "bench" / "floor.py"), "--id", str(i),
-                                   "--n", str(N), "--endpoint", f"tcp/127.0.0.1:{port}", "--t0", str(t0),
+        plan_args = []
+        if plan is not None:
+            path = Path(tempfile.mkstemp(suffix=".json", dir=tmp)[1])
+            path.write_text(json.dumps(plan))
+            plan_args = ["--plan", str(path)]
+        procs += [subprocess.Popen([sys.executable, str(REPO / "bench" / "floor.py"), "--id", str(i),
+                                   "--n", str(N), "--endpoint", f"tcp/127.0.0.1:{port}",
                                    "--steps", str(steps), "--period", str(H / scale),
-                                   "--rt-priority", str(rt_priority)],
-                                  stdout=subprocess.PIPE, text=True) for i in range(1, N + 1)]
+                                   "--rt-priority", str(rt_priority), *plan_args],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                  # each its own session, as each agent is (agent/forkserver.py):
+                                  # with autogroup scheduling a session is a scheduling group
+                                  start_new_session=True)
+                 for i in range(1, N + 1)]
+        for p in procs:  # each says ready once its session and subscribers are up
+            assert p.stdout.readline().strip() == "ready", "a floor process did not start"
+        t0 = time.time() + FLOOR_LEAD_S
+        for p in procs:
+            p.stdin.write(f"{t0!r}\n")
+            p.stdin.close()
         a, b = window(t0, wall)
         wait_until(a)
         c0, r0 = cpu_of([p.pid for p in procs]), cpu_of([router.pid])
         wait_until(b)
         c1, r1 = cpu_of([p.pid for p in procs]), cpu_of([router.pid])
-        results = [json.loads(p.communicate(timeout=wall + 60)[0]) for p in procs]
+        results = [json.loads(p.stdout.read()) for p in procs]
+        for p in procs:
+            p.wait(timeout=60)
     finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
         router.terminate()
         router.wait(timeout=10)
     agent_steps = N * (b - a) * scale / H
-    return {"agent_us": 1e6 * (c1 - c0) / agent_steps, "router_us": 1e6 * (r1 - r0) / agent_steps,
-            "overruns": sum(r["overruns"] for r in results)}
+    f = {"agent_us": 1e6 * (c1 - c0) / agent_steps, "router_us": 1e6 * (r1 - r0) / agent_steps,
+         "overruns": sum(r["overruns"] for r in results)}
+    if plan is not None:
+        offsets = {int(i): p["offset"] for i, p in plan["agents"].items()}
+        f["deliveries"] = floor_deliveries(results, t0, H / scale, plan["delay"], offsets)
+    return f
 
 
 def clean_scale(text: str, N: int, scales: list[float], T: float, tmp: Path,
@@ -161,9 +215,47 @@ def median_of(pairs: list[dict]) -> dict:
 
 
 def row(label: str, p: dict, clean) -> str:
-    return (f"{label:>4} {p['start']:>8.1f} {p['agent']:>9.0f} {p['sup']:>7.0f} {p['floor']:>9.0f} "
+    return (f"{label:>11} {p['start']:>8.1f} {p['agent']:>9.0f} {p['sup']:>7.0f} {p['floor']:>9.0f} "
             f"{p['ratio']:>6.2f} {p['overruns']:>9.0f} {p['per1000']:>9.2f} {p['late']:>5} "
             f"{p['lag']:>7.1f} {str(p['equal']):>5} {p['lost']:>5} {p['floor_overruns']:>9.0f} {clean:>6}")
+
+
+DELIVERY_HEAD = (f"{'N load':>11} {'ev/s':>6} {'deliv':>6} {'late':>5} {'>dl':>5} {'dl p50':>7} "
+                 f"{'dl p99':>7} {'dl max':>7} {'tr p99':>7} {'pub p99':>7} | {'deliv':>6} "
+                 f"{'late':>5} {'dl p99':>7} {'tr p99':>7} | {'late x':>6} {'tr99 x':>6}")
+
+
+def ms(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"
+
+
+def ratio(a: float | None, b: float | None) -> str:
+    if a is None or b is None:
+        return "-"
+    return f"{a / b:.2f}" if b > 0 else ("1.00" if a == 0 else "inf")
+
+
+def delivery_row(label: str, d: dict, fd: dict | None) -> str:
+    """Deliveries of a run (bench/deliveries.py) beside its sending floor's (ms)."""
+    line = (f"{label:>11} {d['events_per_s']:>6.0f} {d['deliveries']:>6} {d['late']:>5} "
+            f"{d['after_deadline']:>5} {ms(d['lateness']['p50']):>7} {ms(d['lateness']['p99']):>7} "
+            f"{ms(d['lateness']['max']):>7} {ms(d['transit']['p99']):>7} "
+            f"{ms(d['sender_lag']['p99']):>7}")
+    if fd is None:
+        return line
+    return (line + f" | {fd['deliveries']:>6} {fd['late']:>5} {ms(fd['lateness']['p99']):>7} "
+            f"{ms(fd['transit']['p99']):>7} | {ratio(d['late'], fd['late']):>6} "
+            f"{ratio(d['transit']['p99'], fd['transit']['p99']):>6}")
+
+
+def scenario_of(N: int, load: str, T: float, rate: float):
+    """The scenario text of N agents under ``load`` and, for ``events``, what the floor sends."""
+    if load == "quiet":
+        return (paper(T) if N == 6 else random_scenario(N, T)), None
+    loaded = with_events(N, T, rate)
+    print(f"N = {N}, events: c1 = {loaded.c1:.6g}, alpha = {loaded.scenario.trigger.alpha:g}, "
+          f"{loaded.events} events in the reference run", file=sys.stderr, flush=True)
+    return loaded.text, loaded
 
 
 def main() -> None:
@@ -175,31 +267,43 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="pairs (run, floor) per N; median row after")
     ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
                     help="the agents' real-time phase and the floor processes under SCHED_FIFO at P")
+    ap.add_argument("--load", default="quiet,events",
+                    help="scenario families per N: quiet (few events), events (--rate of them)")
+    ap.add_argument("--rate", type=float, default=1.5,
+                    help="events per agent per second of simulated time under --load events")
     a = ap.parse_args()
-    head = (f"{'N':>4} {'start s':>8} {'agent us':>9} {'sup us':>7} {'floor us':>9} {'ratio':>6} "
+    loads = a.load.split(",")
+    if not set(loads) <= {"quiet", "events"}:
+        ap.error(f"--load: expected quiet, events or both, comma separated, found {a.load!r}")
+    head = (f"{'N load':>11} {'start s':>8} {'agent us':>9} {'sup us':>7} {'floor us':>9} {'ratio':>6} "
             f"{'overruns':>9} {'per 1000':>9} {'late':>5} {'lag ms':>7} {'=ref':>5} {'lost':>5} "
             f"{'floor ovr':>9} {'clean':>6}")
-    rows = []
+    rows, drows = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for N in (int(n) for n in a.sizes.split(",")):
-            text = paper(a.T) if N == 6 else random_scenario(N, a.T)
-            pairs = []
-            for _ in range(a.repeat):
-                r = real_run(text, N, a.scale, a.T, Path(tmp), a.rt_priority)
-                f = floor_run(N, a.scale, a.T, a.rt_priority)
-                if "error" in r or "overruns" not in r:
-                    rows.append(f"{N:>4} run failed: {r.get('error', r)}")
-                else:
-                    pairs.append(figures(r, f))
-                    rows.append(row(str(N), pairs[-1], "-"))
-                print(rows[-1], file=sys.stderr, flush=True)
-            best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], a.T, Path(tmp),
-                               a.rt_priority) \
-                if a.clean else None
-            if pairs and (a.repeat > 1 or a.clean):
-                rows.append(row(f"{N} median" if a.repeat > 1 else str(N), median_of(pairs),
-                                best if best is not None else "-"))
-                print(rows[-1], file=sys.stderr, flush=True)
+            for load in loads:
+                label = f"{N} {load}"
+                text, loaded = scenario_of(N, load, a.T, a.rate)
+                plan = floor_plan(loaded, a.scale) if loaded is not None else None
+                pairs = []
+                for _ in range(a.repeat):
+                    r = real_run(text, N, a.scale, a.T, Path(tmp), a.rt_priority)
+                    f = floor_run(N, a.scale, a.T, a.rt_priority, plan, Path(tmp))
+                    if "error" in r or "overruns" not in r:
+                        rows.append(f"{label:>11} run failed: {r.get('error', r)}")
+                    else:
+                        pairs.append(figures(r, f))
+                        rows.append(row(label, pairs[-1], "-"))
+                        if "deliveries" in r:
+                            drows.append(delivery_row(label, r["deliveries"], f.get("deliveries")))
+                            print(drows[-1], file=sys.stderr, flush=True)
+                    print(rows[-1], file=sys.stderr, flush=True)
+                best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], a.T, Path(tmp),
+                                   a.rt_priority) if a.clean else None
+                if pairs and (a.repeat > 1 or a.clean):
+                    rows.append(row(f"{label} med" if a.repeat > 1 else label, median_of(pairs),
+                                    best if best is not None else "-"))
+                    print(rows[-1], file=sys.stderr, flush=True)
     print(f"scale {a.scale:g}, T = {a.T:g} s, h = {H}"
           + (f", agents and floor under SCHED_FIFO {a.rt_priority}" if a.rt_priority else "")
           + "; CPU per agent-step in us "
@@ -207,6 +311,12 @@ def main() -> None:
           "processes plus their router; ratio: (agent + sup) / floor)")
     print(head)
     print("\n".join(rows))
+    print("\ndeliveries, ms (dl: arrival minus deadline, every delivery; tr: arrival minus publish; "
+          "pub: publish minus the sender's own boundary; late: applied after the due boundary, "
+          ">dl: arrival stamp after the deadline; then the sending floor's, late = after its "
+          "deadline; then the agents' late and tr p99 over the floor's)")
+    print(DELIVERY_HEAD)
+    print("\n".join(drows))
 
 
 if __name__ == "__main__":

@@ -28,8 +28,10 @@ def random_digraph(N: int, rng: np.random.Generator, p: float | None = None,
     return adj
 
 
-def random_scenario_text(N: int, T: float, seed: int = 1) -> str:
-    """A scenario file: the paper's oscillator on a random digraph of ``N`` agents, K designed."""
+def random_scenario_text(N: int, T: float, seed: int = 1, c1: float = 0.6,
+                         alpha: float = 0.05) -> str:
+    """A scenario file: the paper's oscillator on a random digraph of ``N`` agents, K designed,
+    the threshold ``c1 exp(-alpha t)`` (the default 0.6 has no event in the first seconds)."""
     rng = np.random.default_rng(seed)
     adj = random_digraph(N, rng)
     lap = np.diag(adj.sum(1)) - adj
@@ -37,4 +39,4 @@ def random_scenario_text(N: int, T: float, seed: int = 1) -> str:
     x0 = ", ".join(f"[{a:.3f}, {b:.3f}]" for a, b in rng.uniform(-1, 1, (N, 2)))
     return (f'name = "random{N}"\n[system]\nA = [[0.0, 1.0], [-1.0, 0.0]]\nB = [[1.0], [1.0]]\n'
             f"[graph]\nlaplacian = [\n  {rows}\n]\n[agents]\nx0 = [{x0}]\n"
-            f"[trigger]\nc1 = 0.6\nalpha = 0.05\n[run]\nh = 0.01\nT = {T}\n")
+            f"[trigger]\nc1 = {c1}\nalpha = {alpha}\n[run]\nh = 0.01\nT = {T}\n")
