@@ -88,3 +88,24 @@ def floor_deliveries(results: list[dict], t0: float, step_wall: float, delay: in
             "late": int((late > 0).sum()), "after_deadline": int((late > 0).sum()),
             "lateness": percentiles_ms(late), "transit": percentiles_ms(np.array(transit)),
             "sender_lag": percentiles_ms(np.array(lag))}
+
+
+def router_split(out: Path, probe: Path) -> dict:
+    """Arrival minus publish of run folder ``out`` split at the router (bench/probe.py's file
+    ``probe``): publish to the router's ingress stamp, the ingress to the probe's callback,
+    and the ingress to each receiver's arrival stamp, in ms."""
+    s = summaries(out)
+    seen = {(a, q): (wall, ingress) for a, q, wall, ingress in json.loads(probe.read_text())}
+    to_router, to_probe, to_receiver = [], [], []
+    for j, sj in s.items():
+        for seq, pub in enumerate(sj["pub_wall"]):
+            if seq and (j, seq) in seen and seen[(j, seq)][1]:
+                to_router.append(seen[(j, seq)][1] - pub)
+                to_probe.append(seen[(j, seq)][0] - seen[(j, seq)][1])
+    for si in s.values():
+        for j, seq, arrived, _taken in si["recv_wall"]:
+            if seq and (j, seq) in seen and seen[(j, seq)][1]:
+                to_receiver.append(arrived - seen[(j, seq)][1])
+    return {"to_router": percentiles_ms(np.array(to_router)),
+            "router_to_probe": percentiles_ms(np.array(to_probe)),
+            "router_to_receiver": percentiles_ms(np.array(to_receiver))}

@@ -40,13 +40,16 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from agent.runtime import phase_offset  # noqa: E402
-from bench.deliveries import deliveries, floor_deliveries  # noqa: E402
-from bench.loads import record_size, with_events  # noqa: E402
+from bench.deliveries import deliveries, floor_deliveries, router_split  # noqa: E402
+from bench.loads import Loaded, record_size, with_events  # noqa: E402
+from protocol.reference import simulate  # noqa: E402
+from protocol.scenario import from_mapping  # noqa: E402
 from bench.realtime import paper, random_scenario, run_ns  # noqa: E402
 from supervisor.session import free_port  # noqa: E402
 
@@ -79,16 +82,34 @@ def window(t0: float, wall: float) -> tuple[float, float]:
     return t0 + 0.1 * wall, t0 + 0.9 * wall
 
 
-def real_run(text: str, N: int, scale: float, T: float, tmp: Path, rt_priority: int = 0) -> dict:
+def real_run(text: str, N: int, scale: float, T: float, tmp: Path, rt_priority: int = 0,
+             probe: bool = False) -> dict:
     sc = tmp / f"s{N}-{scale:g}.toml"
     out = Path(tempfile.mkdtemp(prefix=f"run{N}-{scale:g}-", dir=tmp))  # its own folder each run
     sc.write_text(text)
+    where, watcher = [], None
+    if probe:  # the run's router on a known port, a probe client on it (bench/probe.py)
+        endpoint, run_id = f"tcp/127.0.0.1:{free_port()}", f"probe{time.monotonic_ns()}"
+        where = ["-l", endpoint, "--run-id", run_id]
+        watcher = subprocess.Popen([sys.executable, str(REPO / "bench" / "probe.py"), endpoint,
+                                    run_id, str(out / "probe.json")], stdout=subprocess.DEVNULL)
     launch = time.time()
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(sc), "--scale", str(scale),
-                            "--out", str(out),
+                            "--out", str(out), *where,
                             *(["--rt-priority", str(rt_priority)] if rt_priority else [])],
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                            text=True, cwd=REPO)
+    try:
+        return _measured(sup, out, N, scale, T, launch)
+    finally:
+        if watcher is not None:
+            watcher.terminate()
+            watcher.wait(timeout=30)
+
+
+def _measured(sup: subprocess.Popen, out: Path, N: int, scale: float, T: float,
+              launch: float) -> dict:
+    """The figures of the run ``sup`` writes to ``out``, CPU read while it runs."""
     log = out / "log.txt"
     t0 = None
     pids: dict[int, int] = {}
@@ -121,6 +142,7 @@ def real_run(text: str, N: int, scale: float, T: float, tmp: Path, rt_priority: 
                  lost=len(s["agents_lost"]), agent_steps=N * round(T / H))
         if (out / "agent_summaries.jsonl").exists():
             r["deliveries"] = deliveries(out)
+    r["out"] = out
     return r
 
 
@@ -248,11 +270,20 @@ def delivery_row(label: str, d: dict, fd: dict | None) -> str:
             f"{ratio(d['transit']['p99'], fd['transit']['p99']):>6}")
 
 
-def scenario_of(N: int, load: str, T: float, rate: float):
-    """The scenario text of N agents under ``load`` and, for ``events``, what the floor sends."""
+def scenario_of(N: int, load: str, T: float, rate: float, delay: int | None = None):
+    """The scenario text of N agents under ``load`` and, for ``events`` and ``paper``, what the
+    floor sends (``delay``: run.delay set to it)."""
     if load == "quiet":
         return (paper(T) if N == 6 else random_scenario(N, T)), None
+    if load == "paper":
+        text = (REPO / "scenarios" / "paper.toml").read_text()
+        text = text if delay is None else re.sub(r"(?m)^delay = \d+$", f"delay = {delay}", text)
+        sc = from_mapping(tomllib.loads(text))
+        return text, Loaded(text, sc, sc.trigger.c1, simulate(sc)[1].event_steps)
     loaded = with_events(N, T, rate)
+    if delay is not None:
+        text = loaded.text.replace("[run]\n", f"[run]\ndelay = {delay}\n")
+        loaded = Loaded(text, from_mapping(tomllib.loads(text)), loaded.c1, loaded.event_steps)
     print(f"N = {N}, events: c1 = {loaded.c1:.6g}, alpha = {loaded.scenario.trigger.alpha:g}, "
           f"{loaded.events} events in the reference run", file=sys.stderr, flush=True)
     return loaded.text, loaded
@@ -268,13 +299,21 @@ def main() -> None:
     ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
                     help="the agents' real-time phase and the floor processes under SCHED_FIFO at P")
     ap.add_argument("--load", default="quiet,events",
-                    help="scenario families per N: quiet (few events), events (--rate of them)")
+                    help="scenario families per N: quiet (few events), events (--rate of them), "
+                         "paper (N = 6 only: the paper's example over its whole T)")
+    ap.add_argument("--delay", type=int, help="run.delay of the events and paper scenarios "
+                    "(default: the scenario's, 1)")
     ap.add_argument("--rate", type=float, default=1.5,
                     help="events per agent per second of simulated time under --load events")
+    ap.add_argument("--probe", action="store_true",
+                    help="a probe on the run's router (bench/probe.py): arrival minus publish "
+                         "split at the router's ingress stamp, one line per run")
     a = ap.parse_args()
     loads = a.load.split(",")
-    if not set(loads) <= {"quiet", "events"}:
-        ap.error(f"--load: expected quiet, events or both, comma separated, found {a.load!r}")
+    if not set(loads) <= {"quiet", "events", "paper"}:
+        ap.error(f"--load: expected quiet, events or paper, comma separated, found {a.load!r}")
+    if "paper" in loads and a.sizes != "6":
+        ap.error(f"--load paper: expected --sizes 6 (the paper's six agents), found {a.sizes!r}")
     head = (f"{'N load':>11} {'start s':>8} {'agent us':>9} {'sup us':>7} {'floor us':>9} {'ratio':>6} "
             f"{'overruns':>9} {'per 1000':>9} {'late':>5} {'lag ms':>7} {'=ref':>5} {'lost':>5} "
             f"{'floor ovr':>9} {'clean':>6}")
@@ -283,12 +322,21 @@ def main() -> None:
         for N in (int(n) for n in a.sizes.split(",")):
             for load in loads:
                 label = f"{N} {load}"
-                text, loaded = scenario_of(N, load, a.T, a.rate)
+                text, loaded = scenario_of(N, load, a.T, a.rate, a.delay)
+                T = loaded.scenario.run.T if loaded is not None else a.T
                 plan = floor_plan(loaded, a.scale) if loaded is not None else None
                 pairs = []
                 for _ in range(a.repeat):
-                    r = real_run(text, N, a.scale, a.T, Path(tmp), a.rt_priority)
-                    f = floor_run(N, a.scale, a.T, a.rt_priority, plan, Path(tmp))
+                    r = real_run(text, N, a.scale, T, Path(tmp), a.rt_priority, a.probe)
+                    if a.probe and (r.get("out", Path(tmp)) / "probe.json").exists():
+                        split = router_split(r["out"], r["out"] / "probe.json")
+                        print(f"{label}, split at the router (p50/p99 ms): " + ", ".join(
+                            f"{name} {ms(split[key]['p50'])}/{ms(split[key]['p99'])}"
+                            for key, name in (("to_router", "publish to router ingress"),
+                                              ("router_to_probe", "ingress to probe"),
+                                              ("router_to_receiver", "ingress to receivers"))),
+                              file=sys.stderr, flush=True)
+                    f = floor_run(N, a.scale, T, a.rt_priority, plan, Path(tmp))
                     if "error" in r or "overruns" not in r:
                         rows.append(f"{label:>11} run failed: {r.get('error', r)}")
                     else:
@@ -298,13 +346,13 @@ def main() -> None:
                             drows.append(delivery_row(label, r["deliveries"], f.get("deliveries")))
                             print(drows[-1], file=sys.stderr, flush=True)
                     print(rows[-1], file=sys.stderr, flush=True)
-                best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], a.T, Path(tmp),
+                best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], T, Path(tmp),
                                    a.rt_priority) if a.clean else None
                 if pairs and (a.repeat > 1 or a.clean):
                     rows.append(row(f"{label} med" if a.repeat > 1 else label, median_of(pairs),
                                     best if best is not None else "-"))
                     print(rows[-1], file=sys.stderr, flush=True)
-    print(f"scale {a.scale:g}, T = {a.T:g} s, h = {H}"
+    print(f"scale {a.scale:g}, T = {a.T:g} s (paper: its own 20 s), h = {H}"
           + (f", agents and floor under SCHED_FIFO {a.rt_priority}" if a.rt_priority else "")
           + "; CPU per agent-step in us "
           "(agent: the agent processes; sup: supervisor with its embedded router; floor: floor "
