@@ -289,6 +289,46 @@ def scenario_of(N: int, load: str, T: float, rate: float, delay: int | None = No
     return loaded.text, loaded
 
 
+def measure_load(N: int, load: str, a: argparse.Namespace, tmp: Path, rows: list[str],
+                 drows: list[str]) -> None:
+    """``--repeat`` pairs (a run, its floor) of N agents under ``load``; their rows appended."""
+    label = f"{N} {load}"
+    text, loaded = scenario_of(N, load, a.T, a.rate, a.delay)
+    T = loaded.scenario.run.T if loaded is not None else a.T
+    plan = floor_plan(loaded, a.scale) if loaded is not None else None
+    pairs = []
+    for _ in range(a.repeat):
+        r = real_run(text, N, a.scale, T, tmp, a.rt_priority, a.probe)
+        if a.probe and (r.get("out", tmp) / "probe.json").exists():
+            print(probe_line(label, router_split(r["out"], r["out"] / "probe.json")),
+                  file=sys.stderr, flush=True)
+        f = floor_run(N, a.scale, T, a.rt_priority, plan, tmp)
+        if "error" in r or "overruns" not in r:
+            rows.append(f"{label:>11} run failed: {r.get('error', r)}")
+        else:
+            pairs.append(figures(r, f))
+            rows.append(row(label, pairs[-1], "-"))
+            if "deliveries" in r:
+                drows.append(delivery_row(label, r["deliveries"], f.get("deliveries")))
+                print(drows[-1], file=sys.stderr, flush=True)
+        print(rows[-1], file=sys.stderr, flush=True)
+    best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], T, tmp,
+                       a.rt_priority) if a.clean else None
+    if pairs and (a.repeat > 1 or a.clean):
+        rows.append(row(f"{label} med" if a.repeat > 1 else label, median_of(pairs),
+                        best if best is not None else "-"))
+        print(rows[-1], file=sys.stderr, flush=True)
+
+
+def probe_line(label: str, split: dict) -> str:
+    """One run's transit split at the router (bench/deliveries.py ``router_split``)."""
+    return f"{label}, split at the router (p50/p99 ms): " + ", ".join(
+        f"{name} {ms(split[key]['p50'])}/{ms(split[key]['p99'])}"
+        for key, name in (("to_router", "publish to router ingress"),
+                          ("router_to_probe", "ingress to probe"),
+                          ("router_to_receiver", "ingress to receivers")))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="6,20,50,100,200")
@@ -321,37 +361,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for N in (int(n) for n in a.sizes.split(",")):
             for load in loads:
-                label = f"{N} {load}"
-                text, loaded = scenario_of(N, load, a.T, a.rate, a.delay)
-                T = loaded.scenario.run.T if loaded is not None else a.T
-                plan = floor_plan(loaded, a.scale) if loaded is not None else None
-                pairs = []
-                for _ in range(a.repeat):
-                    r = real_run(text, N, a.scale, T, Path(tmp), a.rt_priority, a.probe)
-                    if a.probe and (r.get("out", Path(tmp)) / "probe.json").exists():
-                        split = router_split(r["out"], r["out"] / "probe.json")
-                        print(f"{label}, split at the router (p50/p99 ms): " + ", ".join(
-                            f"{name} {ms(split[key]['p50'])}/{ms(split[key]['p99'])}"
-                            for key, name in (("to_router", "publish to router ingress"),
-                                              ("router_to_probe", "ingress to probe"),
-                                              ("router_to_receiver", "ingress to receivers"))),
-                              file=sys.stderr, flush=True)
-                    f = floor_run(N, a.scale, T, a.rt_priority, plan, Path(tmp))
-                    if "error" in r or "overruns" not in r:
-                        rows.append(f"{label:>11} run failed: {r.get('error', r)}")
-                    else:
-                        pairs.append(figures(r, f))
-                        rows.append(row(label, pairs[-1], "-"))
-                        if "deliveries" in r:
-                            drows.append(delivery_row(label, r["deliveries"], f.get("deliveries")))
-                            print(drows[-1], file=sys.stderr, flush=True)
-                    print(rows[-1], file=sys.stderr, flush=True)
-                best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], T, Path(tmp),
-                                   a.rt_priority) if a.clean else None
-                if pairs and (a.repeat > 1 or a.clean):
-                    rows.append(row(f"{label} med" if a.repeat > 1 else label, median_of(pairs),
-                                    best if best is not None else "-"))
-                    print(rows[-1], file=sys.stderr, flush=True)
+                measure_load(N, load, a, Path(tmp), rows, drows)
     print(f"scale {a.scale:g}, T = {a.T:g} s (paper: its own 20 s), h = {H}"
           + (f", agents and floor under SCHED_FIFO {a.rt_priority}" if a.rt_priority else "")
           + "; CPU per agent-step in us "
