@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+from array import array
 from typing import TYPE_CHECKING
-
-import numpy as np
 
 from protocol.bodies import Summary, Telemetry
 from protocol.core import AgentCore
@@ -17,17 +16,26 @@ class Logbook:
     """``x_i`` and ``||e_i||`` at every boundary, arrivals, restarts and checkpoint times."""
 
     def __init__(self, steps: int, core: AgentCore) -> None:
-        # lists, preallocated: a step stores the core's x (floats for a small n) and a float
-        # without a numpy call (protocol/stepmaths.py says why that matters)
-        self.x_log = [core.x] * (steps + 1)
-        self.e_log = [0.0] * (steps + 1)
+        # flat arrays of doubles, allocated whole: a step stores the core's x (floats for a small
+        # n) and a float without a numpy call (protocol/stepmaths.py says why that matters) and
+        # without a new object (a list of one x per step grew an agent by 1.2 MB a minute at
+        # scale 1: bench/soak.py); x of step s is x_log[s n:(s + 1) n]
+        self.n = n = len(core.x)
+        self.x_log = array("d", bytes(8 * n * (steps + 1)))
+        self.x_log[:n] = array("d", core.x)
+        self.e_log = array("d", bytes(8 * (steps + 1)))
         self.recv_wall: list[tuple[int, int, float, float]] = []  # agent, seq, arrived, taken
         self.restarts: list[dict] = []
         self.ckpt_s: list[float] = []
 
     def step(self, core: AgentCore) -> None:
-        self.x_log[core.s] = core.x
+        n, at = self.n, core.s * self.n
+        self.x_log[at:at + n] = array("d", core.x)
         self.e_log[core.s] = core.error_norm
+
+    def x(self, step: int) -> list[float]:
+        """``x_i`` at boundary ``step``."""
+        return self.x_log[step * self.n:(step + 1) * self.n].tolist()
 
 
 def counters(rt: AgentRuntime) -> dict:
@@ -45,7 +53,7 @@ def telemetry(rt: AgentRuntime, step: int) -> Telemetry:
     """The sample of ``step`` (a common telemetry step, at most a period ago: agent/runtime.py
     sends it at the agent's own lag after it); the counters are those of now."""
     book = rt.book
-    return Telemetry(**dict(counters(rt), step=step), x=[float(v) for v in book.x_log[step]],
+    return Telemetry(**dict(counters(rt), step=step), x=book.x(step),
                      e=float(book.e_log[step]), threshold=float(rt.model.threshold(step)))
 
 
@@ -53,7 +61,7 @@ def summary(rt: AgentRuntime) -> Summary:
     """Everything the report needs from this agent, full precision."""
     clock, book, s = rt.clock, rt.book, rt.core.s
     return Summary(**counters(rt), event_steps=list(rt.core.counters.event_steps),
-                   x=np.ravel(book.x_log[:s + 1]).tolist(), e=[float(v) for v in book.e_log[:s + 1]],
+                   x=book.x_log[:(s + 1) * book.n].tolist(), e=book.e_log[:s + 1].tolist(),
                    restarts=book.restarts, checkpoint_s=book.ckpt_s, sent=dict(rt.out.sent),
                    max_lag=clock.max_lag if clock else 0.0,
                    overrun_steps=clock.overrun_steps if clock else [],
