@@ -108,7 +108,8 @@ def main() -> None:
         pids = {f"agent {a_}": int(p) for a_, p in re.findall(r"agent (\d+): pid (\d+)", log.read_text())}
         pids["supervisor"] = sup.pid
         samples: list[tuple[float, dict]] = []
-        while sup.poll() is None and time.time() < t0 + 60 * a.minutes:
+        # the last samples stop half an interval before the end: the summaries are built then
+        while sup.poll() is None and time.time() + a.every / 2 < t0 + 60 * a.minutes:
             samples.append((time.time(), sample(pids)))
             time.sleep(max(0.0, t0 + a.every * len(samples) - time.time()))
         code = sup.wait()
