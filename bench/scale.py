@@ -2,6 +2,7 @@
 
 Usage: python bench/scale.py [--sizes 6,20,50,100,200] [--T 4] [--scale 1] [--clean 0.25,0.5,1,2]
                              [--repeat 1] [--rt-priority P] [--load quiet,events] [--rate 1.5]
+                             [--delay D] [--probe]
 
 For each N (the paper's example for 6, random digraphs with a spanning tree otherwise), one
 ``etcnet run`` at ``--scale``: seconds from launch to the start (t0), CPU per agent-step in the
@@ -27,7 +28,10 @@ are held against the same deadlines. A second table gives every load's deliverie
 second, deliveries, late (the agents' count: applied after their due boundary), after the
 deadline (arrival stamp past it), arrival minus deadline over every delivery (p50, p99, max),
 arrival minus publish (p99), the senders' publish lag (p99), and the same for the floor, with
-the agents' late count and p99s as ratios to the floor's (bench/deliveries.py).
+the agents' late count and p99s as ratios to the floor's (bench/deliveries.py). ``--load
+paper`` (``--sizes 6``) is the paper's example over its own 20 s with the sending floor;
+``--delay D`` sets run.delay of the events and paper scenarios; ``--probe`` puts a client on
+the run's router (bench/probe.py) and splits arrival minus publish at the router's ingress.
 """
 
 from __future__ import annotations
