@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from agent.state import AgentState
 from protocol.wire.bodies import Summary, Telemetry
 
@@ -23,7 +21,7 @@ def telemetry(st: AgentState, step: int) -> Telemetry:
     """The sample of ``step`` (a common telemetry step, at most a period ago: agent/runtime.py
     sends it at the agent's own lag after it); the counters are those of now."""
     book = st.book
-    return Telemetry(**dict(counters(st), step=step), x=[float(v) for v in book.x_log[step]],
+    return Telemetry(**dict(counters(st), step=step), x=book.x(step),
                      e=float(book.e_log[step]), threshold=float(st.model.threshold(step)))
 
 
@@ -31,7 +29,7 @@ def summary(st: AgentState) -> Summary:
     """Everything the report needs from this agent, full precision."""
     clock, book, s = st.clock, st.book, st.core.s
     return Summary(**counters(st), event_steps=list(st.core.counters.event_steps),
-                   x=np.ravel(book.x_log[:s + 1]).tolist(), e=[float(v) for v in book.e_log[:s + 1]],
+                   x=book.x_log[:(s + 1) * book.n].tolist(), e=book.e_log[:s + 1].tolist(),
                    restarts=book.restarts, checkpoint_s=book.ckpt_s, sent=dict(st.out.sent),
                    max_lag=clock.max_lag if clock else 0.0,
                    overrun_steps=clock.overrun_steps if clock else [],

@@ -7,6 +7,7 @@ writes it to a checkpoint and sets it back from one. Neither of them sees the ru
 
 from __future__ import annotations
 
+from array import array
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,17 +20,26 @@ class Logbook:
     """``x_i`` and ``||e_i||`` at every boundary, arrivals, restarts and checkpoint times."""
 
     def __init__(self, steps: int, core: AgentCore) -> None:
-        # lists, preallocated: a step stores the core's x (floats for a small n) and a float
-        # without a numpy call (protocol/stepmaths.py says why that matters)
-        self.x_log = [core.x] * (steps + 1)
-        self.e_log = [0.0] * (steps + 1)
+        # flat arrays of doubles, allocated whole: a step stores the core's x (floats for a small
+        # n) and a float without a numpy call (protocol/stepmaths.py says why that matters) and
+        # without a new object (a list of one x per step grows an agent by 1.2 MB a minute at
+        # scale 1: bench/soak.py); x of step s is x_log[s n:(s + 1) n]
+        self.n = n = len(core.x)
+        self.x_log = array("d", bytes(8 * n * (steps + 1)))
+        self.x_log[:n] = array("d", core.x)
+        self.e_log = array("d", bytes(8 * (steps + 1)))
         self.recv_wall: list[tuple[int, int, float, float]] = []  # agent, seq, arrived, taken
         self.restarts: list[dict] = []
         self.ckpt_s: list[float] = []
 
     def step(self, core: AgentCore) -> None:
-        self.x_log[core.s] = core.x
+        n, at = self.n, core.s * self.n
+        self.x_log[at:at + n] = array("d", core.x)
         self.e_log[core.s] = core.error_norm
+
+    def x(self, step: int) -> list[float]:
+        """``x_i`` at boundary ``step``."""
+        return self.x_log[step * self.n:(step + 1) * self.n].tolist()
 
 
 def _no_overruns() -> dict:

@@ -170,7 +170,7 @@ def main() -> None:
     if a.cold:
         cold_main(a)
         return
-    print(f"| N | runtime us/agent-step | reference us/agent-step | ratio |\n|---|---|---|---|")
+    print("| N | runtime us/agent-step | reference us/agent-step | ratio |\n|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp, one_blas_thread():
         for N in (int(v) for v in a.sizes.split(",")):
             sc = scenario(N, a.T, a.rule, Path(tmp))
