@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from protocol.errors import TheoryError
-from protocol.matrices import closed_loop_eigs, hops, nonzero_laplacian_eigs, pi_matrix
+from protocol.errors import ScenarioError, TheoryError
+from protocol.matrices import closed_loop_eigs, hops, nonzero_laplacian_eigs, pi_matrix, zoh
 from protocol.scenario import Scenario
 from protocol.threads import one_blas_thread
 
@@ -36,13 +37,41 @@ def spanning_tree_roots(adj: np.ndarray) -> list[int]:
 
 def design_gain(A: np.ndarray, B: np.ndarray, adj: np.ndarray, c: float | None = None
                 ) -> tuple[np.ndarray, float]:
-    """Steps 1-3: P from the CARE, ``K = -c B' P`` with ``c > 1 / min Re lambda_k``."""
+    """Steps 1-3: P from the CARE, ``K = -c B' P`` with ``c > 1 / min Re lambda_k``.
+
+    Raises TheoryError when the graph has no directed spanning tree and ``c`` is left to the
+    design (no ``lambda_k`` has a positive real part to divide by), ScenarioError when the
+    CARE has no finite solution for these ``A``, ``B`` (entries too far apart in magnitude).
+    """
     n = A.shape[0]
-    P = solve_continuous_are(A, B, np.eye(n), np.eye(B.shape[1]))
     min_re = float(np.min(nonzero_laplacian_eigs(adj).real))
+    if c is None and (not spanning_tree_roots(adj) or min_re <= 0):
+        raise TheoryError("graph.spanning_tree", "the graph has no directed spanning tree, so "
+                          "the gain design has no c > 1 / min Re lambda_k: give [system] K, or "
+                          "a graph in which one agent reaches every other")
+    try:
+        # scipy warns (a cast of nan) on its way to the error: the error says it all
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            P = solve_continuous_are(A, B, np.eye(n), np.eye(B.shape[1]))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ScenarioError("system.A, system.B", "a pair whose Riccati equation (the gain "
+                            "design's Step 1) has a finite solution, or [system] K given",
+                            f"scipy: {str(exc).strip().splitlines()[0]}") from None
     if c is None:
         c = DEFAULT_C_MARGIN / min_re
     return -c * B.T @ P, c
+
+
+def check_step(A: np.ndarray, B: np.ndarray, h: float) -> None:
+    """Every rule's one-step map holds ``expm(A h)``: refuse a step over which it overflows
+    (a growth ``exp(max Re lambda(A) h)`` beyond float64)."""
+    with np.errstate(all="ignore"):
+        Ad, Bd = zoh(A, B, h)
+    if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(Bd))):
+        growth = float(np.max(np.linalg.eigvals(A).real)) * h
+        raise ScenarioError("run.h", "a step over which expm(A h) stays finite (max Re "
+                            "lambda(A) h well below 709)", f"h = {h:g}: max Re lambda(A) h = {growth:.3g}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,6 +113,7 @@ def check(sc: Scenario) -> CheckReport:
 
 def _check(sc: Scenario) -> CheckReport:
     designed = sc.system.K is None
+    check_step(sc.system.A, sc.system.B, sc.run.h)
     sc = resolve_gain(sc)
     A, B, K, adj = sc.system.A, sc.system.B, sc.system.K, sc.graph.adjacency
     BK = B @ K

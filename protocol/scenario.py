@@ -31,6 +31,12 @@ SCHEMA: dict[str, tuple[str, ...]] = {
 }
 TOP_LEVEL = ("name", "description")
 REQUIRED = {"system": ("A", "B"), "agents": ("x0",)}
+# the largest magnitude of any number of a scenario: every norm squares its entries, and a
+# square beyond 1.8e308 is inf (a state of 1e300 ran as events at every step, each nan)
+MAX_MAGNITUDE = 1e150
+# the most steps T / h of a run: the reference keeps every step's state and threshold in
+# memory, and an agent's summary carries its whole trajectory (docs/cli.md "Scenarios")
+MAX_STEPS = 1_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,12 +135,13 @@ class Scenario:
 
     def replace(self, *, trigger: Mapping[str, Any] | None = None,
                 run: Mapping[str, Any] | None = None, init: str | None = None) -> "Scenario":
-        """A copy with some trigger/run fields or the init mode changed."""
+        """A copy with some trigger/run fields or the init mode changed, checked as a file's."""
         out = self
         if trigger:
-            out = dataclasses.replace(out, trigger=dataclasses.replace(out.trigger, **trigger))
+            out = dataclasses.replace(out, trigger=_trigger({**dataclasses.asdict(out.trigger),
+                                                             **trigger}))
         if run:
-            out = dataclasses.replace(out, run=dataclasses.replace(out.run, **run))
+            out = dataclasses.replace(out, run=_run({**dataclasses.asdict(out.run), **run}))
         if init is not None:
             out = dataclasses.replace(out, init=_choice(init, INITS, "predictor.init"))
         return out
@@ -154,7 +161,8 @@ def load(path: str | Path) -> Scenario:
     except FileNotFoundError:
         raise ScenarioError("file", "an existing scenario file", f"no file {path}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("file", "valid TOML", str(exc)) from None
+        # the message ends with "(at line L, column C)": the file and the line, as an editor wants
+        raise ScenarioError(str(path), "valid TOML", str(exc)) from None
     except (OSError, UnicodeDecodeError) as exc:
         why = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
         raise ScenarioError("file", "a readable scenario file", f"{path}: {why}") from None
@@ -225,6 +233,9 @@ def _matrix(value: Any, field: str, rows: int | None = None, cols: int | None = 
     arr = np.array(value, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise ScenarioError(field, expected, "a non-finite entry (nan or inf)")
+    if np.abs(arr).max() > MAX_MAGNITUDE:
+        raise ScenarioError(field, f"{expected} of magnitude <= {MAX_MAGNITUDE:g}",
+                            f"the entry {arr.flat[np.abs(arr).argmax()]:g}")
     if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
         raise ScenarioError(field, _shape_text(rows, cols), f"shape {arr.shape}")
     arr.setflags(write=False)
@@ -263,6 +274,8 @@ def _number(value: Any, field: str, positive: bool = False, nonneg: bool = False
         raise ScenarioError(field, "a finite " + kind.removeprefix("a "), repr(value))
     if (positive and value <= 0) or (nonneg and value < 0):
         raise ScenarioError(field, kind, repr(value))
+    if abs(value) > MAX_MAGNITUDE:
+        raise ScenarioError(field, f"{kind} of magnitude <= {MAX_MAGNITUDE:g}", repr(value))
     return float(value)
 
 
@@ -304,6 +317,10 @@ def _run(d: Mapping[str, Any]) -> RunSpec:
         sigma=_number(d.get("sigma", base.sigma), "run.sigma", nonneg=True),
         scale=_number(d.get("scale", base.scale), "run.scale", positive=True),
     )
+    if spec.T / spec.h > MAX_STEPS + 0.5:
+        raise ScenarioError("run.h", f"a step giving at most {MAX_STEPS:,} steps over T = {spec.T:g} s "
+                            f"(h >= {spec.T / MAX_STEPS:.3g})", f"h = {spec.h:g}: "
+                            f"{spec.T / spec.h:.3g} steps")
     if abs(spec.steps * spec.h - spec.T) > 1e-9 * spec.T:
         raise ScenarioError("run.T", "a whole number of steps run.h", f"T/h = {spec.T / spec.h:g}")
     return spec

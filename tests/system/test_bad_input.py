@@ -16,16 +16,58 @@ from tests.lib.runs import LIMITS, REPO, SCENARIOS, wait_for
 
 PAPER = str(SCENARIOS / "paper.toml")
 LIVE_RUN = "live-run-1"
+# two agents hearing only each other and a third alone: no directed spanning tree
+ISLANDS = "laplacian = [[1, -1, 0], [-1, 1, 0], [0, 0, 0]]"
 
 
-def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str]]:
-    """(case, argv after 'etcnet', what the line must name)."""
+def _variant(tmp: Path, name: str, *changes: tuple[str, str]) -> str:
+    """paper.toml with each (old, new) replaced once; ``laplacian`` means its whole matrix
+    and the 6 initial states become 3 (a graph of 3 agents)."""
+    text = Path(PAPER).read_text()
+    for old, new in changes:
+        if old == "laplacian":
+            start = text.index("laplacian = [")
+            text = text[:start] + new + text[text.index("]\n\n", start) + 1:]
+            text = text.replace("[0.7, 0.0], [0.8, -0.1], [0.4, -0.2]]", "]").replace("], ]", "]]")
+            continue
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    path = tmp / f"{name}.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def _scenario_cases(tmp: Path) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
+    """Scenario mistakes the maths cannot take, refused where the value enters (issue 23)."""
+    no_k = ("K = [[-2.2, -1.1]]\n", "")
+    return [
+        ("no spanning tree, K designed", ["check", _variant(tmp, "islands", no_k, ("laplacian", ISLANDS))],
+         "graph.spanning_tree"),
+        ("adjacency all zeros", ["simulate", _variant(tmp, "zeros", no_k, (
+            "laplacian", "adjacency = [[0, 0, 0], [0, 0, 0], [0, 0, 0]]"))], "graph.spanning_tree"),
+        ("gain design without a finite solution", ["run", _variant(
+            tmp, "care", no_k, ("B = [[1.0], [1.0]]", "B = [[1e140], [1e140]]")),
+            "--out", str(tmp / "o6")], "system.A, system.B"),
+        ("entry beyond the magnitude the norms take", ["simulate", _variant(
+            tmp, "huge", ("[0.4, 0.3]", "[1e300, 0.3]"))], "agents.x0"),
+        ("one-step map overflows", ["simulate", _variant(
+            tmp, "overflow", ("A = [[0.0, 1.0], [-1.0, 0.0]]", "A = [[1e5, 1.0], [-1.0, 0.0]]"))],
+         "run.h"),
+        ("step too small", ["simulate", _variant(tmp, "tiny", ("h = 0.01", "h = 1e-7"))],
+         ("run.h", "1,000,000 steps")),
+        ("TOML syntax error", ["check", _variant(tmp, "syntax", ("h = 0.01", "h = 0.01 0.02"))],
+         (str(tmp / "syntax.toml"), "line 33")),
+    ]
+
+
+def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
+    """(case, argv after 'etcnet', what the line must name: a string or all of a tuple)."""
     a_file = tmp / "a-file"
     a_file.write_text("x")
     binary = tmp / "binary.toml"
     binary.write_bytes(b"\xff\xfe\x00garbage")
     run = ["run", PAPER, "--out", str(tmp / "out")]
-    return [
+    return [*_scenario_cases(tmp),
         ("scale zero", [*run, "--scale", "0"], "--scale"),
         ("scale negative", [*run, "--scale", "-1"], "--scale"),
         ("scale nan", [*run, "--scale", "nan"], "--scale"),
@@ -100,6 +142,6 @@ def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor)
     err = res.stderr.strip()
     assert res.returncode == 2, (res.returncode, err, res.stdout[-500:])
     assert "\n" not in err and "Traceback" not in err, err
-    assert named in err, err
+    assert all(n in err for n in ((named,) if isinstance(named, str) else named)), err
     assert _ours() - before - {live_pid} == set(), "processes left running"
     print(f"\n{case}: {err}")
