@@ -100,7 +100,7 @@ class AgentRuntime:
         core = AgentCore(model, self.id)
         inbox = Inbox(Expect(self.run, None, model.n, model.theta_size, model.N,
                              scenario.run.steps, self.now))
-        self.hash = model.hash
+        self.hash, self.parts = model.hash, model.parts
         self.phase = Phase.RESTORING if opts.restore else Phase.HANDSHAKE
         self.due: float | None = None  # monotonic deadline of the phase (step, grace, timeout)
         self.gone: float | None = None  # when the supervisor will have been gone its grace
@@ -466,7 +466,7 @@ class AgentRuntime:
         return self.clk.time() + self.opts.clock_offset
 
     def _ready(self) -> Ready:
-        return Ready(socket.gethostname(), os.getpid(), self.hash)
+        return Ready(socket.gethostname(), os.getpid(), self.hash, self.parts)
 
     def _clock_reply(self) -> bytes:
         """Called by the link on the query's arrival (its own thread): read the clock now."""

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from protocol.design import resolve_gain
-from protocol.fingerprint import fingerprint
+from protocol.fingerprint import fingerprint, fingerprint_parts
 from protocol.matrices import m_matrix, omega, zoh
 from protocol.network import NetworkMap
 from protocol.scenario import Scenario
@@ -55,8 +55,9 @@ class Model:
 
     def __init__(self, scenario: Scenario) -> None:
         # the scenario's fingerprint (with rule and init): the key of a prebuilt model, and
-        # what an agent compares with its supervisor's at the handshake
-        self.hash = fingerprint(scenario)
+        # what an agent compares with its supervisor's at the handshake (and its parts, which
+        # the supervisor's refusal names)
+        self.hash, self.parts = fingerprint_parts(scenario)
         built = _PREBUILT.get(self.hash) if _PREBUILT else None
         if built is not None:
             # the same matrices, computed once before this process was forked; own lazy caches

@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 
 from protocol.wire import fields as f
 from protocol.errors import REASONS, RejectError
+from protocol.fingerprint import PARTS
 
 HASH = f.text(pattern=r"[0-9a-f]{16}")
 STOP_REASONS = ("end", "interrupted", "refused", "error")
@@ -32,12 +33,14 @@ def _agents(lim: f.Limits) -> int | None:
 # ---- agent -> supervisor ------------------------------------------------------------
 @dataclass(frozen=True)
 class Ready:
-    """Handshake done and every initial record held; ``hash`` of the agent's scenario."""
+    """Handshake done and every initial record held; ``hash`` of the agent's scenario and its
+    ``parts`` (protocol/fingerprint.py), so that a refusal can say what differs."""
 
     KIND: ClassVar[str] = "ready"
     host: str
     pid: int
     hash: str
+    parts: dict
 
 
 @dataclass(frozen=True)
@@ -139,7 +142,8 @@ COUNTERS = {
     "supervisor_lost": f.boolean(),
 }
 SPECS: dict[type, dict[str, f.Check]] = {
-    Ready: {"host": f.text(), "pid": f.integer(1), "hash": HASH},
+    Ready: {"host": f.text(), "pid": f.integer(1), "hash": HASH,
+            "parts": f.record({k: f.text() for k in PARTS})},
     ClockReply: {"clock": f.instant(), "host": f.text(), "pid": f.integer(1)},
     Telemetry: {**COUNTERS, "x": f.vector(_n), "e": f.real(0.0), "threshold": f.real()},
     Summary: {

@@ -22,8 +22,8 @@ from protocol.wire import keys
 from protocol.model import PREDICTOR_RULES
 from transport.settings import agent_user
 from protocol.wire.bodies import Handshake, Ready, Start, Stop, Summary, Telemetry, data_of
-from protocol.fingerprint import fingerprint
-from protocol.wire.messages import Control, Expect, Inbox, Status, encode
+from protocol.fingerprint import difference, fingerprint_parts
+from protocol.wire.messages import Control, Expect, Inbox, RunScenario, Status, encode
 from protocol.scenario import Scenario
 from supervisor.run.clock_check import measure
 from supervisor.view.dashboard import Dashboard, View
@@ -93,14 +93,15 @@ class Supervisor:
     Parameters
     ----------
     connect : callable
-        ``connect(put)``: the run's :class:`SupervisorLink`, its callbacks feeding ``put``.
+        ``connect(put, scenario)``: the run's :class:`SupervisorLink`, its callbacks feeding
+        ``put``, its scenario queryable answering ``scenario()``.
     fault : callable, optional
         A test hook: called at the start of the monitor phase (``tests/test_endings.py``
         raises from it to show how an unexpected exception ends a run).
     """
 
-    def __init__(self, connect: Callable[[Callable[[Item], None]], SupervisorLink], sc: Scenario,
-                 opts: RunOptions, fault: Callable[[], None] | None = None) -> None:
+    def __init__(self, connect: Callable[[Callable[[Item], None], Callable[[], bytes]], SupervisorLink],
+                 sc: Scenario, opts: RunOptions, fault: Callable[[], None] | None = None) -> None:
         self.sc, self.opts, self.fault = sc, opts, fault
         self.run = opts.run_id
         self.rec = Recorder(opts.out)
@@ -112,7 +113,7 @@ class Supervisor:
         n, N = sc.n, sc.N
         theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
         self.inbox = Inbox(Expect(self.run, None, n, theta, N, sc.run.steps, time.time))
-        self.hash = fingerprint(sc)
+        self.hash, self.parts = fingerprint_parts(sc)
         # every callback only queues; the main thread blocks on the queue (no polling)
         self.q: queue.SimpleQueue[Item] = queue.SimpleQueue()
         self.router_check = True  # check the router at the next wake
@@ -120,7 +121,9 @@ class Supervisor:
         # ways), so the handshake goes again, at most every HANDSHAKE_AGAIN_S
         self.handshaking = self.handshake_again = False
         self.handshake_again_at = 0.0
-        self.link = connect(self.q.put)
+        # what a watcher is told the run is: the file as it was read for this run
+        self.scenario_text = Path(opts.scenario_path).read_text()
+        self.link = connect(self.q.put, self._scenario_reply)
         self.restarter = Restarter(self.launcher, self.fleet, self.rec, self._checkpoints(),
                                    self._agent_argv, self._watch) if opts.restart else None
 
@@ -246,7 +249,8 @@ class Supervisor:
         readies = self.fleet.readies()
         for agent, ready in sorted(readies.items()):
             if ready["hash"] != self.hash:
-                raise StartRefused(f"agent {agent} runs another scenario, rule or init: hash "
+                raise StartRefused(f"agent {agent} runs another scenario, rule or init: its "
+                                   f"{difference(self.parts, ready['parts'])}; hash "
                                    f"{ready['hash']} against the supervisor's {self.hash}")
         return len(readies) == self.sc.N
 
@@ -332,6 +336,12 @@ class Supervisor:
             self.fleet.finish()
 
     # ---- messages ---------------------------------------------------------------
+    def _scenario_reply(self) -> bytes:
+        """The reply of the scenario queryable (on Zenoh's thread: it only reads)."""
+        sc = self.sc
+        return encode(RunScenario(self.run, sc.name, self.scenario_text, sc.trigger.rule, sc.init,
+                                  self.hash, self.p.t0, self.opts.scale))
+
     def _control(self, body: Handshake | Start | Stop) -> None:
         self.link.publish(encode(Control(self.run, body)))
 

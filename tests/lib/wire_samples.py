@@ -9,6 +9,7 @@ import msgpack
 from protocol.wire.bodies import (ClockReply, Handshake, Ready, Start, Stop, Summary, Telemetry,
                              data_of)
 from protocol.wire.messages import VERSION
+from protocol.fingerprint import PARTS
 
 N, n, S = 6, 2, 2000
 THETA = (N - 1) * n
@@ -21,7 +22,7 @@ def valid_bodies(now: float | None = None) -> list:
     """One well-formed body of each of the seven kinds."""
     now = time.time() if now is None else now
     return [
-        Ready("vm", 4242, "0123456789abcdef"),
+        Ready("vm", 4242, "0123456789abcdef", {k: "0" * 8 for k in PARTS}),
         ClockReply(now, "vm", 4242),
         Telemetry(**COUNTERS, x=[0.5, -0.25], e=0.01, threshold=0.6),
         Summary(**COUNTERS, event_steps=[2], x=[0.5, -0.25] * 4, e=[0.0, 0.1, 0.2, 0.3],

@@ -28,17 +28,22 @@ def test_join_timeout_writes_the_run_folder_and_exits_5(tmp_path):
     assert "Not started" in (out / "report.md").read_text()
 
 
-def test_an_agent_with_another_scenario_is_refused_by_name_with_both_hashes(tmp_path):
+@pytest.mark.parametrize("differs", ["run", "rule"])
+def test_an_agent_with_another_scenario_is_refused_by_name_with_both_hashes(tmp_path, differs):
+    """Agent 3 runs T = 10 (the [run] section differs) or rule zero-input: the refusal says which."""
     other = tmp_path / "paper-T10.toml"
     other.write_text(PAPER.read_text().replace("T = 20.0", "T = 10.0"))
-    ours, theirs = fingerprint(load(PAPER)), fingerprint(load(other))
+    third = {"run": ([str(other)], load(other)),
+             "rule": ([str(PAPER), "--rule", "zero-input"], load(PAPER).with_rule("zero-input"))}
+    argv3, sc3 = third[differs]
+    ours, theirs = fingerprint(load(PAPER)), fingerprint(sc3)
     assert ours != theirs
     port, run, out = free_port(), "join1", tmp_path / "run"
     endpoint = f"tcp/127.0.0.1:{port}"
     sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(PAPER), "--external",
                             "--run-id", run, "-l", endpoint, "--out", str(out), "--scale", "4"],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    agents = [subprocess.Popen([sys.executable, "-m", "agent", str(other if i == 3 else PAPER),
+    agents = [subprocess.Popen([sys.executable, "-m", "agent", *(argv3 if i == 3 else [str(PAPER)]),
                                 "--id", str(i), "--run", run, "-e", endpoint], cwd=REPO,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
               for i in range(1, 7)]
@@ -50,6 +55,8 @@ def test_an_agent_with_another_scenario_is_refused_by_name_with_both_hashes(tmp_
             p.kill()
     assert sup.returncode == 3, err
     assert "agent 3" in err and ours in err and theirs in err and "Traceback" not in err, err
+    said = {"run": "its [run];", "rule": "its rule zero-input (not predictor);"}[differs]
+    assert said in err, err
     assert codes == [0] * 6  # every agent stopped by the supervisor, none left waiting
     s = json.loads((out / "summary.json").read_text())
     assert s["ending"] == "refused" and "agent 3" in s["refused"]

@@ -5,6 +5,7 @@ import pytest
 
 from protocol.wire import keys
 from protocol.errors import RejectError
+from protocol.fingerprint import PARTS
 from protocol.wire.bodies import Ready, Start, Stop
 from protocol.wire.messages import Control, Event, Expect, Inbox, Relay, Status, decode, encode
 
@@ -15,7 +16,7 @@ GOOD = Event("r1", 4, 3, 17, [0.5, -0.25], [0.125] * 10)
 @pytest.mark.parametrize("msg", [
     GOOD,
     Relay("r1", 2, 1, [0.1, 0.2], [0.0] * 10, [True, False, False, True, False]),
-    Status("r1", 3, Ready("vm", 42, "0123456789abcdef")),
+    Status("r1", 3, Ready("vm", 42, "0123456789abcdef", {k: "0" * 8 for k in PARTS})),
     Control("r1", Start(1.5, 4.0)),
     Control("r1", Stop("end")),
 ])
