@@ -15,6 +15,7 @@ from protocol.errors import EtcnetError
 from protocol.scenario import Scenario, load
 from transport.agent_link import AgentLink
 from transport.session import open_session
+from transport.title import set_title
 
 
 def main(conf: zenoh.Config, scenario: Scenario, opts: AgentOptions) -> int:
@@ -47,6 +48,7 @@ def run(argv: list[str], loader: Loader = load) -> int:
     """The whole agent process from its command line; the exit code (2: bad input)."""
     try:
         conf, sc, opts = parse(argv, loader)
+        set_title(f"agent {opts.agent_id} run {opts.run}")
         return main(conf, sc, opts)
     except (EtcnetError, ValueError, OSError) as exc:
         print(f"etcnet agent: error: {exc}", file=sys.stderr)

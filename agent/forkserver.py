@@ -250,7 +250,11 @@ def main(argv: list[str]) -> int:
         importlib.import_module(name)
     if "zenoh" in sys.modules:
         raise SystemExit("etcnet fork server: zenoh was imported before the fork; refusing to fork")
-    Server(a.parent or os.getppid()).serve()
+    from transport.title import set_title
+
+    supervisor = a.parent or os.getppid()
+    set_title(f"fork server of supervisor {supervisor}")  # each child says which agent it is
+    Server(supervisor).serve()
     return 0
 
 

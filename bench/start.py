@@ -94,7 +94,8 @@ def fork_servers(pid: int) -> set[int]:
     found = set()
     for kid in kids:
         try:
-            if b"agent.forkserver" in Path(f"/proc/{kid}/cmdline").read_bytes():
+            cmd = Path(f"/proc/{kid}/cmdline").read_bytes()
+            if b"agent.forkserver" in cmd or cmd.startswith(b"etcnet fork server"):
                 found.add(kid)
         except (FileNotFoundError, ProcessLookupError):
             continue

@@ -12,6 +12,7 @@ from transport.config import make_config
 from transport.session import open_session, quiet_logs
 from transport.flags import ZenohFlags
 from transport.supervisor_link import RouterPresence
+from transport.title import set_title
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
@@ -28,6 +29,7 @@ def route(flags: ZenohFlags, secure: Path | None = None, agents: int | None = No
     """Route until SIGTERM or SIGINT (or the end of run ``exit_after_run``); agents and
     supervisors connect with ``-e``; ``flags.connect`` joins other routers."""
     listen = list(flags.listen) or [DEFAULT_LISTEN]
+    set_title(f"router {' '.join(listen)}" + (f" for run {exit_after_run}" if exit_after_run else ""))
     extra = tls(flags.tls_ca, flags.tls_cert, flags.tls_key)
     if secure is not None:
         found = secrets_for(secure, agents)

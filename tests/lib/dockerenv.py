@@ -47,9 +47,11 @@ def docker_processes() -> set[tuple[int, str]]:
         try:
             comm = (proc / "comm").read_text().strip()
             cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            # a container's etcnet process shows its title (transport/title.py), not /venv/bin
+            contained = "/docker/" in (proc / "cgroup").read_text()
         except OSError:
             continue  # gone meanwhile
-        if comm in DOCKER_COMMS or cmd.startswith("/venv/bin/"):
+        if comm in DOCKER_COMMS or cmd.startswith("/venv/bin/") or contained:
             found.add((int(proc.name), cmd.strip() or comm))
     return found
 

@@ -16,7 +16,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from supervisor.tools.delayproxy import ProxySpec, parse_hostport, serve
+    from transport.title import set_title
 
+    set_title(f"delay-proxy {args.listen} -> {args.to} ({args.delay_ms:g} ms)")
     serve(ProxySpec(parse_hostport(args.listen, "--listen"), parse_hostport(args.to, "--to"),
                     args.delay_ms / 1e3))
     return 0
