@@ -34,9 +34,10 @@ REQUIRED = {"system": ("A", "B"), "agents": ("x0",)}
 # the largest magnitude of any number of a scenario: every norm squares its entries, and a
 # square beyond 1.8e308 is inf (a state of 1e300 ran as events at every step, each nan)
 MAX_MAGNITUDE = 1e150
-# the most steps T / h of a run: the reference keeps every step's state and threshold in
-# memory, and an agent's summary carries its whole trajectory (docs/cli.md "Scenarios")
-MAX_STEPS = 1_000_000
+# the most agent-steps N T / h of a run: the reference takes 30-350 us of CPU per agent-step
+# (quiet or an event at every step), about 1-10 hours at this bound, and keeps every step's
+# N states in memory (docs/cli.md "Scenarios")
+MAX_AGENT_STEPS = 10**8
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,6 +143,7 @@ class Scenario:
                                                              **trigger}))
         if run:
             out = dataclasses.replace(out, run=_run({**dataclasses.asdict(out.run), **run}))
+            _check_work(out.run, out.N)
         if init is not None:
             out = dataclasses.replace(out, init=_choice(init, INITS, "predictor.init"))
         return out
@@ -170,6 +172,16 @@ def load(path: str | Path) -> Scenario:
     return from_mapping(data)
 
 
+def from_text(text: str, name: str) -> Scenario:
+    """A scenario from a file's text (what a run's supervisor serves, protocol/wire/messages.py)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario {name}", "valid TOML", str(exc)) from None
+    data.setdefault("name", name)
+    return from_mapping(data)
+
+
 def from_mapping(data: Mapping[str, Any]) -> Scenario:
     """Build a :class:`Scenario` from an already parsed TOML mapping."""
     _check_keys(data)
@@ -183,11 +195,13 @@ def from_mapping(data: Mapping[str, Any]) -> Scenario:
     c = _number(sys_d["c"], "system.c", positive=True) if "c" in sys_d else None
     graph = GraphSpec(_adjacency(graph_d))
     x0 = _matrix(data["agents"]["x0"], "agents.x0", rows=graph.N, cols=n)
+    run = _run(data.get("run", {}))
+    _check_work(run, graph.N)
     return Scenario(
         system=SystemSpec(A, B, K, c), graph=graph, x0=x0,
         trigger=_trigger(data.get("trigger", {})),
         init=_choice(data.get("predictor", {}).get("init", "relay"), INITS, "predictor.init"),
-        run=_run(data.get("run", {})),
+        run=run,
         name=_string(data.get("name", "scenario"), "name"),
         description=_string(data.get("description", ""), "description"),
     )
@@ -317,10 +331,15 @@ def _run(d: Mapping[str, Any]) -> RunSpec:
         sigma=_number(d.get("sigma", base.sigma), "run.sigma", nonneg=True),
         scale=_number(d.get("scale", base.scale), "run.scale", positive=True),
     )
-    if spec.T / spec.h > MAX_STEPS + 0.5:
-        raise ScenarioError("run.h", f"a step giving at most {MAX_STEPS:,} steps over T = {spec.T:g} s "
-                            f"(h >= {spec.T / MAX_STEPS:.3g})", f"h = {spec.h:g}: "
-                            f"{spec.T / spec.h:.3g} steps")
     if abs(spec.steps * spec.h - spec.T) > 1e-9 * spec.T:
         raise ScenarioError("run.T", "a whole number of steps run.h", f"T/h = {spec.T / spec.h:g}")
     return spec
+
+
+def _check_work(run: RunSpec, N: int) -> None:
+    """Refuse a step so small (or T so long) that the reference would run for days."""
+    work = N * run.T / run.h
+    if work > MAX_AGENT_STEPS:
+        raise ScenarioError("run.h", f"a step giving at most {MAX_AGENT_STEPS:.0e} agent-steps "
+                            f"N T / h (h >= {N * run.T / MAX_AGENT_STEPS:.3g} for N = {N}, T = "
+                            f"{run.T:g} s)", f"h = {run.h:g}: {work:.3g} agent-steps")

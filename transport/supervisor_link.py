@@ -8,6 +8,7 @@ Items put on the queue, as ``(tag, key, data)``:
 
 - ``live``: an agent's liveliness token, ``data`` True on PUT, False on DELETE;
 - ``supervisor``: the run's supervisor token (a watcher only), same data;
+- ``control``: the supervisor's control message (a watcher only), ``data`` the payload bytes;
 - ``router``: an ``etcnet router`` token (a client supervisor only), same data;
 - ``status`` and ``event``: an agent's message, ``data`` the payload bytes.
 """
@@ -39,7 +40,8 @@ def _kind(sample: zenoh.Sample) -> bool:
 
 class Listener:
     """Subscribers on run ``run``: agents' tokens, status and event keys (and, with
-    ``supervisor``, the supervisor's token). Declares no publisher, queryable or token."""
+    ``supervisor``, the supervisor's token and control key: what ``etcnet watch`` follows).
+    Declares no publisher, queryable or token."""
 
     def __init__(self, session: zenoh.Session, run: str, put: Put,
                  supervisor: bool = False) -> None:
@@ -52,6 +54,9 @@ class Listener:
             session.declare_subscriber(keys.all_agents(run, "event"), _to(put, "event", _payload)),
         ]
         if supervisor:
+            self.decl.append(session.declare_subscriber(keys.control_key(run),
+                                                        _to(put, "control", _payload)))
+            # last: once the supervisor's token is seen, every subscriber above exists
             self.decl.append(live.declare_subscriber(keys.supervisor_alive(run),
                                                      _to(put, "supervisor", _kind), history=True))
 
@@ -62,26 +67,46 @@ class Listener:
         self.decl = []
 
 
+def query_scenario(session: zenoh.Session, run: str, timeout: float) -> bytes | None:
+    """Ask the supervisor of ``run`` what the run is (:meth:`SupervisorLink._serve_scenario`):
+    the payload of its reply, or None when no supervisor answered within ``timeout``."""
+    for reply in session.get(keys.supervisor_scenario(run), timeout=timeout):
+        if reply.ok is not None:
+            return reply.ok.payload.to_bytes()
+    return None
+
+
 class SupervisorLink(Listener):
     """A supervisor's session: the listener, the control publisher, the clock queries, the
-    supervisor's token and (``client``) the routers' tokens.
+    scenario queryable, the supervisor's token and (``client``) the routers' tokens.
 
     Parameters
     ----------
     client : bool
         The session is a client of a router: its outages matter (:meth:`router_up`).
+    scenario : callable, optional
+        The encoded reply of the run's ``scenario`` queryable, made when asked.
     """
 
-    def __init__(self, session: zenoh.Session, run: str, put: Put, client: bool) -> None:
+    def __init__(self, session: zenoh.Session, run: str, put: Put, client: bool,
+                 scenario: Callable[[], bytes] | None = None) -> None:
         super().__init__(session, run, put)
         self.s, self.run, self.client = session, run, client
         if client:
             # an etcnet router's token goes when our link to it does: a wake-up at once
             self.decl.append(session.liveliness().declare_subscriber(
                 keys.router_alive(), _to(put, "router", _kind), history=True))
+        if scenario is not None:
+            self._serve_scenario(scenario)
         self.control = zenoh.KeyExpr(keys.control_key(run))  # put on the session (samples.PUT)
         # the token comes last: agents that see it can be sure we listen
         self.decl.append(session.liveliness().declare_token(keys.supervisor_alive(run)))
+
+    def _serve_scenario(self, scenario: Callable[[], bytes]) -> None:
+        """``etcnet/<run>/supervisor/scenario``: a watcher learns the run from the run itself;
+        answered from the callback (a read of what the supervisor holds, no wait)."""
+        key = keys.supervisor_scenario(self.run)
+        self.decl.append(self.s.declare_queryable(key, lambda q: q.reply(key, scenario())))
 
     def publish(self, payload: bytes) -> None:
         """Put one control message (reliable, congestion control BLOCK)."""

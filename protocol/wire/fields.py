@@ -86,14 +86,15 @@ def boolean() -> Check:
     return check
 
 
-def text(pattern: str | None = None, choices: tuple[str, ...] | None = None) -> Check:
-    """A string of at most 255 characters, matching ``pattern`` or one of ``choices``."""
+def text(pattern: str | None = None, choices: tuple[str, ...] | None = None,
+         max_len: int = TEXT_MAX) -> Check:
+    """A string of at most ``max_len`` characters (255), matching ``pattern`` or one of ``choices``."""
     regex = re.compile(pattern) if pattern else None
 
     def check(value: Any, lim: Limits, name: str) -> str:
         if not isinstance(value, str):
             raise RejectError("field_type", f"{name}: expected a string, found {type(value).__name__}")
-        if len(value) > TEXT_MAX or (regex and not regex.fullmatch(value)) or (
+        if len(value) > max_len or (regex and not regex.fullmatch(value)) or (
                 choices and value not in choices):
             raise RejectError("range", f"{name}: {value[:40]!r} is not an accepted value")
         return value

@@ -27,6 +27,11 @@ def supervisor_alive(run: str) -> str:
     return f"{PREFIX}/{run}/supervisor/alive"
 
 
+def supervisor_scenario(run: str) -> str:
+    """The supervisor's queryable: the run's scenario, rule, init, hash, start (``etcnet watch``)."""
+    return f"{PREFIX}/{run}/supervisor/scenario"
+
+
 def router_alive() -> str:
     """The token of an ``etcnet router`` (for anyone who watches routers come and go)."""
     return f"{PREFIX}/router/alive"

@@ -4,7 +4,8 @@ Grouped by direction:
 
 - agent -> agent: :class:`Event` (a record), :class:`Relay` (handshake round);
 - agent -> supervisor: :class:`Status` (a body of kind ready, telemetry, summary, clock);
-- supervisor -> agents: :class:`Control` (a body of kind handshake, start, stop).
+- supervisor -> agents: :class:`Control` (a body of kind handshake, start, stop);
+- supervisor -> anyone who asks: :class:`RunScenario` (the reply of its ``scenario`` queryable).
 
 Bodies are typed and checked field by field in :mod:`protocol.wire.bodies`.
 
@@ -22,10 +23,11 @@ import msgpack
 import numpy as np
 
 from protocol.wire import fields as fl
-from protocol.wire.bodies import CONTROL_BODIES, STATUS_BODIES, data_of, parse
+from protocol.wire.bodies import CONTROL_BODIES, HASH, STATUS_BODIES, data_of, parse
 from protocol.core import Record
 from protocol.errors import RejectError
 from protocol.handshake import HandshakeMsg
+from protocol.scenario import INITS, RULES
 
 VERSION = 1
 # a sender keeps this many records for refetch; older gaps can only be superseded
@@ -100,7 +102,23 @@ class Control:
         return self.body.KIND
 
 
-MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control)}
+@dataclass(frozen=True)
+class RunScenario:
+    """What the run is (supervisor -> a watcher): the scenario file's text, under ``rule`` and
+    ``init``, its ``hash``; ``t0`` and ``scale`` once the start went out (``t0`` None before)."""
+
+    TYPE: ClassVar[str] = "scenario"
+    run: str
+    name: str
+    text: str
+    rule: str
+    init: str
+    hash: str
+    t0: float | None
+    scale: float
+
+
+MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control, RunScenario)}
 # a status or control message is an envelope; its kind says which body the data is
 BODIES = {Status: STATUS_BODIES, Control: CONTROL_BODIES}
 CONTROL_KINDS = tuple(CONTROL_BODIES)
@@ -115,7 +133,7 @@ def _wire_fields(cls: type) -> set[str]:
 WIRE_FIELDS = {cls: _wire_fields(cls) for cls in MESSAGES.values()}
 
 
-def encode(msg: Event | Relay | Status | Control) -> bytes:
+def encode(msg: Event | Relay | Status | Control | RunScenario) -> bytes:
     """The one encoding: a msgpack map with ``v`` and ``type`` first; bodies as kind and data."""
     body = {"v": VERSION, "type": msg.TYPE}
     for f in fields(msg):
@@ -184,10 +202,19 @@ _STEP = fl.integer(0, fl.steps)
 _VEC_N = fl.vector(lambda ex: ex.n)
 _VEC_THETA = fl.vector(lambda ex: ex.theta_size)
 _KNOWN = fl.sequence(fl.boolean(), lambda ex: None if ex.N is None else ex.N - 1)
+# a scenario file's text: a thousand agents' Laplacian is a few MB of TOML
+SCENARIO_TEXT_MAX = 2**24
+SCENARIO_FIELDS = {"name": fl.text(), "text": fl.text(max_len=SCENARIO_TEXT_MAX),
+                   "rule": fl.text(choices=RULES), "init": fl.text(choices=INITS), "hash": HASH,
+                   "t0": fl.optional(fl.instant()), "scale": fl.real(positive=True)}
 
 
 def _check(msg: Any, ex: Expect) -> None:
     if isinstance(msg, Control):
+        return
+    if isinstance(msg, RunScenario):
+        for name, check in SCENARIO_FIELDS.items():
+            check(getattr(msg, name), ex, name)
         return
     _AGENT(msg.agent, ex, "agent")
     if ex.key_agent is not None and msg.agent != ex.key_agent:

@@ -23,3 +23,14 @@ def add_foxglove_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, metavar="PORT",
                    help=f"serve the run live to Foxglove on ws://127.0.0.1:PORT (default "
                         f"{FOXGLOVE_PORT}; 0 picks a free port)")
+
+
+ROUTER_TIMEOUT_S = 30.0
+
+
+def add_router_timeout(p: argparse.ArgumentParser, what: str) -> None:
+    """``--router-timeout SECONDS`` (``run`` with ``-e``, ``watch``): how long to wait for an answer."""
+    from transport.flags import number
+
+    p.add_argument("--router-timeout", type=number(above=0), default=ROUTER_TIMEOUT_S,
+                   metavar="SECONDS", help=f"{what} (default {ROUTER_TIMEOUT_S:g})")

@@ -79,10 +79,12 @@ def host(sc: Scenario, opts: RunOptions, h: Hosting, say: Callable[[str], None]
     with open_session(conf, f.connect, say) as session:
         if f.connect:
             _no_other_supervisor(session, opts.run_id)
-        sup = Supervisor(lambda put: SupervisorLink(session, opts.run_id, put, opts.client), sc, opts,
-                         _fault_hook())
+        sup = Supervisor(lambda put, scenario: SupervisorLink(session, opts.run_id, put, opts.client,
+                                                              scenario), sc, opts, _fault_hook())
         sup.rec.log(f"run {opts.run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale "
                     f"{opts.scale:g}, {mode} session on {endpoint}; folder {opts.out}")
+        cred_flag = "" if opts.secrets is None else f" --credentials {opts.secrets.cred(SUPERVISOR_USER)}"
+        sup.rec.log(f"watch it from any terminal: etcnet watch {opts.run_id} -e {endpoint}{cred_flag}")
         live = None
         try:
             live = start_live(h.foxglove, sup.view, sup.rec)

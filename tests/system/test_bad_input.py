@@ -54,7 +54,7 @@ def _scenario_cases(tmp: Path) -> list[tuple[str, list[str], str | tuple[str, ..
             tmp, "overflow", ("A = [[0.0, 1.0], [-1.0, 0.0]]", "A = [[1e5, 1.0], [-1.0, 0.0]]"))],
          "run.h"),
         ("step too small", ["simulate", _variant(tmp, "tiny", ("h = 0.01", "h = 1e-7"))],
-         ("run.h", "1,000,000 steps")),
+         ("run.h", "1e+08 agent-steps")),
         ("TOML syntax error", ["check", _variant(tmp, "syntax", ("h = 0.01", "h = 0.01 0.02"))],
          (str(tmp / "syntax.toml"), "line 33")),
     ]
@@ -92,6 +92,16 @@ def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str | tuple[
                                              "--out", str(tmp / "o5")], "--run-id"),
         ("router unreachable", [*run, "-e", "tcp/127.0.0.1:1", "--router-timeout", "1"], "-e"),
         ("cfg without colon", [*run, "--cfg", "nonsense"], "--cfg"),
+        ("watch with another scenario than the run's", [
+            "watch", LIVE_RUN, "-e", f"tcp/127.0.0.1:{live_port}", "--scenario",
+            str(SCENARIOS / "ring10.toml"), "--for", "20"], ("--scenario", "[graph]")),
+        ("watch with another rule than the run's", [
+            "watch", LIVE_RUN, "-e", f"tcp/127.0.0.1:{live_port}", "--rule", "zero-input",
+            "--for", "20"], ("--rule", "rule predictor (not zero-input)")),
+        ("watch a run nobody runs", ["watch", "nobody", "-e", f"tcp/127.0.0.1:{live_port}",
+                                     "--router-timeout", "2"], "RUN_ID nobody"),
+        ("watch where no router answers, for 2 s", ["watch", "r", "-e", "tcp/127.0.0.1:1",
+                                                     "--for", "2"], "-e"),
     ]
 
 
@@ -106,7 +116,9 @@ def _ours() -> set[int]:
             cwd = os.readlink(proc / "cwd")
         except OSError:
             continue
-        if cwd == str(REPO) and (b"-m agent" in cmd or b"-m supervisor" in cmd):
+        # a title (transport/title.py) from the moment it is set, the command line before
+        if cwd == str(REPO) and (cmd.startswith(b"etcnet ") or b"-m agent" in cmd
+                                 or b"-m supervisor" in cmd):
             found.add(int(proc.name))
     return found
 

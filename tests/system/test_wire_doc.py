@@ -24,20 +24,24 @@ SCENARIOS = REPO / "scenarios"
 FIELDS = {"event": ("run", "agent", "seq", "step", "x", "theta"),
           "relay": ("run", "agent", "round", "x0", "theta", "known"),
           "status": ("run", "agent", "kind", "data"),
-          "control": ("run", "kind", "data")}
+          "control": ("run", "kind", "data"),
+          "scenario": ("run", "name", "text", "rule", "init", "hash", "t0", "scale")}
 TOPIC_TYPE = {"event": "event", "handshake": "relay", "status": "status", "latest": "event",
               "clock": "status"}
 COUNTERS = ("step", "events", "late", "stale", "superseded", "overruns", "rejected", "gaps",
             "refetched", "unrecovered", "queries", "duplicates", "supervisor_outages",
             "supervisor_lost")
 BODY_KEYS = {
-    "ready": {"host", "pid", "hash"}, "clock": {"clock", "host", "pid"},
+    "ready": {"host", "pid", "hash", "parts"}, "clock": {"clock", "host", "pid"},
     "telemetry": {*COUNTERS, "x", "e", "threshold"},
     "summary": {*COUNTERS, "event_steps", "x", "e", "restarts", "checkpoint_s", "sent", "max_lag",
                 "overrun_steps", "pub_wall", "recv_wall", "scale"},
     "handshake": {"hash"}, "start": {"t0", "scale"}, "stop": {"reason"},
 }
 COUNT_MAX = 2**63 - 1
+# docs/wire.md section 3.6: what a hash is made of
+PARTS = {"system", "graph", "agents", "trigger", "run", "rule", "init"}
+RULES = ("predictor", "zero-input", "periodic", "predictor-zoh", "predictor-rebase")
 
 
 class Bad(Exception):
@@ -72,6 +76,8 @@ class Listener:
             raise Bad(f"key {key}")
         if parts[2:] == ["control"]:
             want, key_agent = "control", None
+        elif parts[2:] == ["supervisor", "scenario"]:
+            want, key_agent = "scenario", None
         elif parts[2] == "agent" and len(parts) == 5 and parts[3].isdecimal():
             want, key_agent = TOPIC_TYPE[parts[4]], int(parts[3])
         else:
@@ -81,7 +87,7 @@ class Listener:
             raise Bad(f"{key}: version or type")
         if set(body) - {"v", "type"} != set(FIELDS[want]) or body["run"] != self.run:
             raise Bad(f"{key}: fields or run")
-        if want != "control":
+        if want not in ("control", "scenario"):
             if not is_int(body["agent"], 1, self.N) or body["agent"] != key_agent:
                 raise Bad(f"{key}: agent")
         getattr(self, want)(body)
@@ -100,6 +106,16 @@ class Listener:
         if not is_int(m["round"]) or not isinstance(known, list) or len(known) != self.N - 1 or \
                 not all(isinstance(k, bool) for k in known):
             raise Bad("relay: round or known")
+
+    def scenario(self, m):
+        if not all(isinstance(m[k], str) for k in ("name", "text", "rule", "init", "hash")):
+            raise Bad("scenario: a text field")
+        if m["rule"] not in RULES or m["init"] not in ("relay", "neighbors") or len(m["hash"]) != 16:
+            raise Bad("scenario: rule, init or hash")
+        if not (m["t0"] is None or (is_real(m["t0"]) and abs(m["t0"] - time.time()) <= 86400)):
+            raise Bad("scenario: t0")
+        if not (is_real(m["scale"]) and m["scale"] > 0):
+            raise Bad("scenario: scale")
 
     def status(self, m):
         self.body(m["kind"], m["data"], ("ready", "telemetry", "summary", "clock"))
@@ -121,6 +137,9 @@ class Listener:
         if "hash" in d and not (isinstance(d["hash"], str) and len(d["hash"]) == 16
                                 and all(c in "0123456789abcdef" for c in d["hash"])):
             raise Bad("ready: hash")
+        if "parts" in d and not (isinstance(d["parts"], dict) and set(d["parts"]) == PARTS
+                                 and all(isinstance(v, str) for v in d["parts"].values())):
+            raise Bad("ready: parts")
 
     def counters(self, d):
         if not is_int(d["step"], 0, self.S) or not isinstance(d["supervisor_lost"], bool):
@@ -321,6 +340,11 @@ def _probe(session, listener):
         return [(listener.decode(str(r.ok.key_expr), r.ok.payload.to_bytes()), r.ok.payload.to_bytes())
                 for r in replies]
 
+    # section 3.5: the supervisor's scenario queryable says what the run is, started
+    (served, _), = get(f"etcnet/{run}/supervisor/scenario")
+    assert served["text"] == (SCENARIOS / "paper.toml").read_text()
+    assert (served["name"], served["rule"], served["init"]) == ("paper", "predictor", "relay")
+    assert served["scale"] == 4 and abs(served["t0"] - time.time()) < 60
     (clock, _), = get(f"{base}/clock")
     assert clock["kind"] == "clock" and abs(clock["data"]["clock"] - time.time()) < 1.0
     kept = get(f"{base}/latest?from=0")

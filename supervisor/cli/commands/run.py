@@ -9,11 +9,11 @@ import sys
 import time
 from pathlib import Path
 
-from supervisor.cli.choices import add_foxglove_flag, add_scenario_choices
+from supervisor.cli.choices import add_foxglove_flag, add_router_timeout, add_scenario_choices
 from supervisor.run.launcher import LAUNCHERS
 from transport.flags import ZenohFlags, add_zenoh_flags, integer, number, run_id
+from transport.title import set_title
 
-ROUTER_TIMEOUT_S = 30.0
 # a run longer than this in wall time is a mistyped --scale, not an experiment
 MAX_WALL_S = 86400.0
 
@@ -42,9 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--secure", nargs="?", const="", metavar="DIR",
                    help="user/password on every session and the router's access control; "
                         "credentials in DIR (default: the run folder's secrets/)")
-    p.add_argument("--router-timeout", type=number(above=0), default=ROUTER_TIMEOUT_S,
-                   metavar="SECONDS", help="with -e: give up when no router answered this long "
-                   f"(default {ROUTER_TIMEOUT_S:g})")
+    add_router_timeout(p, "with -e: give up when no router answered this long")
     p.add_argument("--join-timeout", type=number(above=0), metavar="SECONDS",
                    help="give up when the agents have not all joined and become ready this long "
                    "(default 60, or 1 s per agent beyond 60 agents)")
@@ -98,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
                       agent_flags=flags)
     hosting = Hosting(ZenohFlags.of(args), args.secure, args.router_timeout, args.foxglove,
                       args.overwrite)
+    set_title(f"supervisor run {rid} ({sc.name}, {sc.trigger.rule}, N = {sc.N})")
     summary, trace = host(sc, opts, hosting, lambda line: print(f"etcnet run: {line}", flush=True))
     print(f"wrote {out / 'report.md'}")
     ending = summary["ending"]
