@@ -43,6 +43,8 @@ COMMANDS = (
             "figures, Foxglove"),
     Command("compare", "compare", "two runs side by side: events, errors, settle times"),
     Command("delay-proxy", "delay_proxy", "a TCP proxy that delays every byte (tc netem stand-in)"),
+    Command("foxglove-probe", "foxglove_probe", "check a --foxglove server without the Foxglove "
+            "app: its channels and a few messages"),
 )
 
 
@@ -60,7 +62,8 @@ class Version(argparse.Action):
             found = version("etcnet")
         except PackageNotFoundError:
             found = "unknown (not installed)"
-        parser.exit(0, f"etcnet {found}\n")
+        print(f"etcnet {found}")  # on stdout, as argparse's own version action: a pipe gets it
+        parser.exit(0)
 
 
 def parser(chosen: str | None) -> tuple[argparse.ArgumentParser, object | None]:

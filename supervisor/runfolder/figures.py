@@ -111,17 +111,33 @@ def raster(event_times: Sequence[Sequence[float]], T: float, path: Path,
     return _save(fig, path)
 
 
+# the first curve solid and wide, the others dashed and dotted over it: a curve equal to an
+# earlier one (the network and its reference, bit for bit) still shows both
+STYLES = ((1.8, "-"), (1.1, "--"), (1.1, ":"), (1.1, "-."))
+
+
 def consensus(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], path: Path,
               title: str = r"Consensus error $\|\delta(t)\|$") -> Path:
     """``||delta(t)||`` on a log scale, one line per labelled run."""
+    return _save(consensus_figure(curves, title), path)
+
+
+def consensus_figure(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], title: str) -> plt.Figure:
+    """The figure of :func:`consensus`; a curve identical to an earlier one says so."""
     fig, ax = plt.subplots(figsize=(7, 3.2))
-    for label, (t, err) in curves.items():
-        ax.semilogy(t, np.maximum(err, 1e-18), lw=1, label=label)
+    drawn: list[tuple[str, np.ndarray, np.ndarray]] = []
+    for k, (label, (t, err)) in enumerate(curves.items()):
+        same = next((other for other, t2, e2 in drawn
+                     if np.array_equal(t, t2) and np.array_equal(err, e2)), None)
+        lw, ls = STYLES[0] if k == 0 else STYLES[1 + (k - 1) % (len(STYLES) - 1)]
+        ax.semilogy(t, np.maximum(err, 1e-18), lw=lw, ls=ls,
+                    label=label if same is None else f"{label} (identical to {same})")
+        drawn.append((label, t, err))
     ax.set_xlabel("t (s)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     ax.set_title(title)
-    return _save(fig, path)
+    return fig
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,8 @@ SCENARIO_FILE = "scenario.toml"  # the run's scenario, copied into the folder at
 # what run.mcap carries as attachments: enough to make the folder again
 FILES = ("summary.json", SCENARIO_FILE, "agent_summaries.jsonl", "events.jsonl",
          "telemetry.jsonl", "log.txt")
+# what etcnet simulate --out writes (supervisor/runfolder/files.py write_trace), a run never
+SIMULATE_MARK = "trajectories.csv"
 _STAMP = re.compile(r"^\[\s*([0-9.]+)s\] (.*)$")
 
 
@@ -71,12 +73,15 @@ def load_run(path: Path) -> RunFolder:
     """Read a run folder; the error names the missing file."""
     path = Path(path)
     need = path / "summary.json"
+    if (path / SIMULATE_MARK).exists() and not (path / SCENARIO_FILE).exists():
+        raise EtcnetError(f"{path}: a folder of etcnet simulate --out (CSV files of the reference), "
+                          "not a run folder of etcnet run: the reference's numbers are in its "
+                          "summary.json, and every run folder's report.md has them beside the network's")
     if not need.exists():
         raise EtcnetError(f"{path}: not a run folder (no summary.json)")
     summary = json.loads(need.read_text())
     if not (path / SCENARIO_FILE).exists():
-        raise EtcnetError(f"{path}: no {SCENARIO_FILE} (written by etcnet run since run folders "
-                          "could be replayed)")
+        raise EtcnetError(f"{path}: not a run folder of etcnet run (no {SCENARIO_FILE})")
     sc = scenario_from_args(str(path / SCENARIO_FILE), summary["rule"], summary["init"], force=True)
     summaries = {int(r["agent"]): r for r in read_jsonl(path / "agent_summaries.jsonl")}
     log = []

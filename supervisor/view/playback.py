@@ -8,6 +8,7 @@ and ``run.mcap`` are made again from the agents' summaries by the same code as `
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -50,8 +51,13 @@ def replay(src: Path, out: Path | None = None, overwrite: bool = False, speed: f
         if foxglove is not None:
             live = LiveServer(View(run.scenario.N, run.h, run.scenario.run.T), foxglove)
             print(f"foxglove: serving ws://127.0.0.1:{live.port}", flush=True)
-        play(run, speed, rec, live)
-        net = rerender(run, rec)
+        # the figures take seconds (matplotlib): drawn while the dashboard plays, so that a
+        # replay at --speed S takes T / S, not T / S and then the figures
+        rendering = Rendering(run, rec)
+        try:
+            play(run, speed, rec, live)
+        finally:
+            net = rendering.result()
     finally:
         if live is not None:
             live.close()
@@ -88,6 +94,30 @@ def play(run: RunFolder, speed: float, rec: Recorder, live: LiveServer | None) -
                 next_line = t + every
         view.alive -= set(run.summary.get("agents_lost", []))
         rec.dashboard(dash.refresh())
+
+
+class Rendering:
+    """:func:`rerender` on a thread of its own (the only one that draws: pyplot is not shared)."""
+
+    def __init__(self, run: RunFolder, rec: Recorder) -> None:
+        self.out: dict | None = None
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, args=(run, rec), name="rerender")
+        self.thread.start()
+
+    def _run(self, run: RunFolder, rec: Recorder) -> None:
+        try:
+            self.out = rerender(run, rec)
+        except BaseException as exc:  # noqa: BLE001  (raised again by result())
+            self.error = exc
+
+    def result(self) -> dict:
+        """The summary, once the thread is done; its exception raised here."""
+        self.thread.join()
+        if self.error is not None:
+            raise self.error
+        assert self.out is not None
+        return self.out
 
 
 def rerender(run: RunFolder, rec: Recorder) -> dict:

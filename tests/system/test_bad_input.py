@@ -67,7 +67,15 @@ def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str | tuple[
     binary = tmp / "binary.toml"
     binary.write_bytes(b"\xff\xfe\x00garbage")
     run = ["run", PAPER, "--out", str(tmp / "out")]
+    held = tmp / "held"  # an earlier simulate's folder, as simulate --out leaves it
+    held.mkdir()
+    for name in ("trajectories.csv", "errors.csv", "events.csv", "summary.json"):
+        (held / name).write_text("x")
     return [*_scenario_cases(tmp),
+        ("simulate --out a folder that holds files", ["simulate", PAPER, "--out", str(held)],
+         ("--out", "--overwrite")),
+        ("compare a simulate --out folder", ["compare", str(held), str(held)],
+         ("etcnet simulate --out", "not a run folder")),
         ("scale zero", [*run, "--scale", "0"], "--scale"),
         ("scale negative", [*run, "--scale", "-1"], "--scale"),
         ("scale nan", [*run, "--scale", "nan"], "--scale"),

@@ -89,3 +89,43 @@ def test_simulate_json_and_csv(tmp_path):
     assert len(events) == 1 + out["events_total"]
     traj = (tmp_path / "o" / "trajectories.csv").read_text().splitlines()
     assert len(traj) == 1 + 2001
+
+
+def test_version_and_help_are_for_users():
+    from importlib.metadata import version
+
+    from supervisor.cli.main import COMMANDS
+
+    res = etcnet("--version")
+    assert res.returncode == 0 and res.stdout == f"etcnet {version('etcnet')}\n", res
+    res = etcnet("--help")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("usage: etcnet ") and "Liu, Sun, Dou" in res.stdout
+    assert all(f"    {c.name}" in res.stdout for c in COMMANDS), res.stdout
+    # no module paths, no reST of a developer's docstring
+    assert "supervisor/" not in res.stdout and "``" not in res.stdout, res.stdout
+
+
+def test_compare_into_a_closed_pipe_says_nothing(tmp_path):
+    """`etcnet compare A B | head`: the reader gone before the first line is not an error."""
+    import subprocess
+    import sys
+
+    from tests.lib.runs import REPO
+    from tests.lib.synthetic import write_run
+
+    a = write_run(tmp_path / "a", scenario=SCENARIOS / "paper.toml", rule="predictor")
+    b = write_run(tmp_path / "b", scenario=SCENARIOS / "paper.toml", rule="zero-input")
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "compare", str(a), str(b),
+                             "--figure", str(tmp_path / "c.png")], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # as head does once it has its lines
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0 and err == "", err
+
+
+def test_sweep_help_says_the_lists_are_comma_separated():
+    res = etcnet("sweep", "--help")
+    flat = " ".join(res.stdout.split())
+    for flag in ("--c0", "--c1", "--alpha", "--levels", "--window"):
+        assert re.search(rf"{flag} \S+ [^-]*comma-separated", flat), (flag, flat)

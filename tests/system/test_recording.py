@@ -1,9 +1,7 @@
 """run.mcap, the live Foxglove server, replay and compare, on a real network run of the paper."""
 
-import asyncio
 import json
 import re
-import struct
 import subprocess
 import sys
 from collections import Counter
@@ -14,37 +12,12 @@ from tests.lib.runs import REPO, SCENARIOS, etcnet, lines
 
 pytestmark = pytest.mark.slow
 
-SUBPROTOCOL = "foxglove.sdk.v1"  # what the SDK's server (foxglove-sdk 0.30) accepts
+def _watch_foxglove(port: int, topics: set[str], timeout: float = 30.0):
+    """etcnet foxglove-probe's client: server info, advertised channels, one message of each topic."""
+    from supervisor.tools.foxglove_client import probe
 
-
-async def _watch_foxglove(port: int, topics: set[str], timeout: float = 30.0) -> dict:
-    """A plain websocket client: server info, advertised channels, one message of each topic."""
-    import websockets
-
-    seen: dict = {"info": None, "channels": {}, "data": {}}
-    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL]) as ws:
-        async def loop():
-            subscribed: dict[int, str] = {}
-            while set(seen["data"]) != topics:
-                msg = await ws.recv()
-                if isinstance(msg, bytes):
-                    assert msg[0] == 1  # message data: opcode, subscription id, log time, payload
-                    sub, log_time = struct.unpack_from("<IQ", msg, 1)
-                    seen["data"].setdefault(subscribed[sub], (log_time, json.loads(msg[13:])))
-                    continue
-                op = json.loads(msg)
-                if op["op"] == "serverInfo":
-                    seen["info"] = op
-                elif op["op"] == "advertise":
-                    new = []
-                    for ch in op["channels"]:
-                        seen["channels"][ch["topic"]] = ch
-                        if ch["topic"] in topics:
-                            subscribed[ch["id"]] = ch["topic"]
-                            new.append({"id": ch["id"], "channelId": ch["id"]})
-                    if new:
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
-        await asyncio.wait_for(loop(), timeout)
+    seen = probe(f"ws://127.0.0.1:{port}", topics, timeout=timeout)
+    assert not seen.timed_out, (sorted(seen.data), topics)
     return seen
 
 
@@ -63,8 +36,7 @@ def live_run(tmp_path_factory):
                 port = int(m.group(1))
                 break
         assert port, "no foxglove line"
-        seen = asyncio.run(_watch_foxglove(port, {"/network/consensus", "/agent/1/state",
-                                                  "/agent/3/counters"}))
+        seen = _watch_foxglove(port, {"/network/consensus", "/agent/1/state", "/agent/3/counters"})
         rest = proc.stdout.read()
         assert proc.wait(timeout=120) == 0, rest
     finally:
@@ -76,16 +48,16 @@ def live_run(tmp_path_factory):
 
 def test_foxglove_live_server_serves_the_run(live_run):
     out, summary, seen = live_run
-    assert seen["info"]["name"] == "etcnet"
-    ch = seen["channels"]["/network/consensus"]
+    assert seen.info["name"] == "etcnet"
+    ch = seen.channels["/network/consensus"]
     assert ch["encoding"] == "json" and ch["schemaName"] == "etcnet.ConsensusError"
     assert "error" in json.loads(ch["schema"])["properties"]
-    assert {"/agent/1/state", "/agent/3/counters"} <= set(seen["channels"])
-    log_time, msg = seen["data"]["/network/consensus"]
+    assert {"/agent/1/state", "/agent/3/counters"} <= set(seen.channels)
+    log_time, msg = seen.data["/network/consensus"]
     assert log_time == round(msg["t"] * 1e9) and msg["error"] > 0 and msg["wall"] > 1e9
-    _, state = seen["data"]["/agent/1/state"]
+    _, state = seen.data["/agent/1/state"]
     assert state["agent"] == 1 and len(state["x"]) == 2 and state["threshold"] > 0
-    assert seen["data"]["/agent/3/counters"][1]["agent"] == 3
+    assert seen.data["/agent/3/counters"][1]["agent"] == 3
 
 
 def _read_mcap(path):
@@ -172,17 +144,17 @@ def test_replay_into_foxglove(live_run, tmp_path):
         line = proc.stdout.readline()
         port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", line).group(1))
         busiest = 1 + summary["events"].index(max(summary["events"]))
-        seen = asyncio.run(_watch_foxglove(port, {"/network/events", f"/agent/{busiest}/event"}))
+        seen = _watch_foxglove(port, {"/network/events", f"/agent/{busiest}/event"})
         assert proc.wait(timeout=120) == 0, proc.stdout.read()
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    _, ev = seen["data"][f"/agent/{busiest}/event"]
+    _, ev = seen.data[f"/agent/{busiest}/event"]
     steps = json.loads(next(line for line in lines(out / "agent_summaries.jsonl")
                             if json.loads(line)["agent"] == busiest))["event_steps"]
     assert ev["step"] in steps and len(ev["thetahat"]) == 10
-    assert seen["data"]["/network/events"][1]["total"] >= 1
+    assert seen.data["/network/events"][1]["total"] >= 1
 
 
 def test_foxglove_port_taken_is_a_clear_error(live_run, tmp_path):
@@ -196,3 +168,58 @@ def test_foxglove_port_taken_is_a_clear_error(live_run, tmp_path):
     finally:
         server.stop()
     assert res.returncode == 2 and f"--foxglove {port}: cannot serve" in res.stderr
+
+
+def test_foxglove_probe_lists_the_channels_and_prints_messages(live_run, tmp_path):
+    """`etcnet foxglove-probe`: a --foxglove server checked without the Foxglove app."""
+    out, _, _ = live_run
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "replay", str(out), "--out",
+                             str(tmp_path / "again"), "--speed", "4", "--foxglove", "0"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
+        res = etcnet("foxglove-probe", f"ws://127.0.0.1:{port}", "--topic", "/network/consensus",
+                     "--timeout", "30")
+        assert proc.wait(timeout=120) == 0, proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert res.returncode == 0, res.stderr
+    said = res.stdout.splitlines()
+    assert any(line.startswith("channel /agent/6/state (") for line in said), said[:20]
+    assert any(line.startswith("/network/consensus t=") for line in said), said[-5:]
+    assert re.fullmatch(r"foxglove-probe: \d+ channels, \d+ messages", said[-1]), said[-1]
+
+
+def test_replay_at_a_speed_draws_the_figures_while_it_plays(live_run, tmp_path, monkeypatch):
+    """--speed S plays T / S of wall time, and the figures are drawn meanwhile, not after."""
+    import time
+    from pathlib import Path
+
+    from supervisor.view import playback
+
+    out, summary, _ = live_run
+    spans: dict[str, tuple[float, float]] = {}
+
+    def timed(name, f):
+        def wrapper(*a, **k):
+            began = time.monotonic()
+            try:
+                return f(*a, **k)
+            finally:
+                spans[name] = (began, time.monotonic())
+        return wrapper
+
+    monkeypatch.setattr(playback, "play", timed("play", playback.play))
+    monkeypatch.setattr(playback, "rerender", timed("render", playback.rerender))
+    began = time.monotonic()
+    _, net = playback.replay(Path(out), tmp_path / "again", speed=4.0)
+    took = time.monotonic() - began
+    play, render = (spans[k][1] - spans[k][0] for k in ("play", "render"))
+    print(f"\nreplay --speed 4 of T = 20 s: {took:.2f} s (play {play:.2f} s, figures and report "
+          f"{render:.2f} s meanwhile)")
+    assert net == summary
+    assert 20 / 4 - 0.05 <= play < 20 / 4 + 2.0  # the pacing: T / S
+    assert spans["render"][0] < spans["play"][1]  # drawn while it played
+    assert took < play + render - 0.5 * min(play, render)

@@ -17,7 +17,7 @@ JOIN_STEP = 800  # t = 8 s of ring10's 30 (scale 1): well into the run
 
 @pytest.fixture(scope="module")
 def ring10_run(tmp_path_factory):
-    """ring10 (N = 10, T = 30 s) at scale 1, past step JOIN_STEP: (endpoint, run folder)."""
+    """ring10 (N = 10, T = 30 s) at scale 1, past step JOIN_STEP: (endpoint, run folder, process)."""
     out = tmp_path_factory.mktemp("ring10") / "run"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(SCENARIOS / "ring10.toml"),
@@ -25,8 +25,7 @@ def ring10_run(tmp_path_factory):
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         wait_for(telemetry_past(out, JOIN_STEP), LIMITS.start, f"telemetry past step {JOIN_STEP}")
-        yield endpoint, out
-        assert proc.wait(timeout=LIMITS.run) == 0
+        yield endpoint, out, proc
     finally:
         proc.kill()
         proc.wait()
@@ -43,7 +42,7 @@ def test_pgrep_lists_the_supervisor_and_every_agent_by_id(ring10_run):
 
 
 def test_watch_mid_run_learns_the_run_and_counts_from_its_t0(ring10_run):
-    endpoint, _ = ring10_run
+    endpoint, _, _ = ring10_run
     res = etcnet("watch", RUN, "-e", endpoint, "--for", "3", timeout=LIMITS.command)
     assert res.returncode == 0, res.stderr
     out = res.stdout.splitlines()
@@ -56,3 +55,14 @@ def test_watch_mid_run_learns_the_run_and_counts_from_its_t0(ring10_run):
             # wall time of the run, not of the watcher (which joined after t = 8 s)
             assert wall >= 0.9 * t, line
     print(f"\n{dash[-1]}")
+
+
+def test_every_file_of_the_run_folder_is_listed_in_docs_observing(ring10_run):
+    _, out, proc = ring10_run
+    assert proc.wait(timeout=LIMITS.run) == 0
+    doc = (REPO / "docs" / "observing.md").read_text()
+    table = doc[doc.index("## The run folder"):doc.index("**`summary.json`**")]
+    listed = set(re.findall(r"`([\w.<>-]+/?)", table))
+    for entry in out.iterdir():
+        name = entry.name + ("/" if entry.is_dir() and entry.name != "agents" else "")
+        assert name in listed or (entry.name == "agents" and "agents/agent-<i>.log" in table), name

@@ -88,3 +88,17 @@ def test_progress_and_eta_from_the_clock():
         v.update(i, _tel(500, [1, 1]))  # t = 5 s of 20 after 5 s of wall time
     assert "wall 5.0s eta 15.0s" in v.progress()
     assert " 25%" in v.progress() and "[##" in v.progress()
+
+
+def test_consensus_figure_shows_a_network_equal_to_its_reference():
+    """The network's line is not hidden under the reference's when they are equal (issue 23)."""
+    from supervisor.runfolder.figures import consensus_figure
+
+    t = np.arange(5) * 0.1
+    err = np.exp(-t)
+    fig = consensus_figure({"network": (t, err), "reference": (t, err.copy()),
+                            "other": (t, 2 * err)}, "title")
+    lines = fig.axes[0].get_lines()
+    assert [ln.get_linestyle() for ln in lines] == ["-", "--", ":"]
+    assert lines[0].get_linewidth() > lines[1].get_linewidth()
+    assert [ln.get_label() for ln in lines] == ["network", "reference (identical to network)", "other"]

@@ -14,18 +14,22 @@ LONG_SIMULATION = 50_000  # agent-steps beyond which simulate draws a progress b
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario")
     add_scenario_choices(p)
-    p.add_argument("--out", help="folder for CSV trajectories, errors, events")
+    p.add_argument("--out", help="folder for CSV trajectories, errors, events; a folder that "
+                   "holds files is refused unless --overwrite")
+    p.add_argument("--overwrite", action="store_true", help="replace what --out holds")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--force", action="store_true", help="run even if Theorem 1 fails")
 
 
 def run(args: argparse.Namespace) -> int:
     from protocol.reference import simulate
-    from supervisor.runfolder.files import write_json, write_trace
+    from supervisor.runfolder.files import fresh_folder, write_json, write_trace
     from supervisor.scenarios import scenario_from_args
     from supervisor.view.progress import progress_bar
 
     sc = scenario_from_args(args.scenario, args.rule, args.init, args.force)
+    if args.out:
+        fresh_folder(Path(args.out), args.overwrite)  # before the work, as etcnet run does
     # a bar only for long simulations (the paper's example takes a tenth of a second)
     with progress_bar(sc.run.steps, f"simulate {sc.name} (N = {sc.N})",
                       show=sc.N * sc.run.steps >= LONG_SIMULATION) as advance:

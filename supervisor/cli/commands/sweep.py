@@ -57,15 +57,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario")
     p.add_argument("--rules", default=",".join(DEFAULT_RULES),
                    help="comma-separated rules (periodic is always run, for the noise floor)")
-    p.add_argument("--c0", default=",".join(map(str, DEFAULT_C0)), help="threshold floors to sweep")
-    p.add_argument("--c1", help="threshold amplitudes (default: the scenario's)")
-    p.add_argument("--alpha", help="threshold decay rates (default: the scenario's)")
+    p.add_argument("--c0", default=",".join(map(str, DEFAULT_C0)), metavar="C0,C0,...",
+                   help="threshold floors to sweep, comma-separated (default %(default)s)")
+    p.add_argument("--c1", metavar="C1,C1,...",
+                   help="threshold amplitudes, comma-separated (default: the scenario's)")
+    p.add_argument("--alpha", metavar="A,A,...",
+                   help="threshold decay rates, comma-separated (default: the scenario's)")
     p.add_argument("--seeds", default="0-19", help="disturbance seeds, e.g. 0-19 or 0,3,7")
     p.add_argument("--sigma", type=float, help="disturbance intensity (default: the scenario's)")
     p.add_argument("--T", type=float, help="horizon in s (default: the scenario's)")
-    p.add_argument("--window", help="error window 'a,b' in s (default: the second half, T/2,T)")
-    p.add_argument("--levels", default=",".join(map(str, DEFAULT_LEVELS)),
-                   help="matched error levels, multiples of the noise floor")
+    p.add_argument("--window", metavar="A,B", help="error window 'a,b' in s, comma-separated "
+                   "(default: the second half, T/2,T)")
+    p.add_argument("--levels", default=",".join(map(str, DEFAULT_LEVELS)), metavar="L,L,...",
+                   help="matched error levels, multiples of the noise floor, comma-separated "
+                        "(default %(default)s)")
     p.add_argument("--baseline", default="zero-input", help="rule the ratios are taken against")
     p.add_argument("--jobs", type=int, help="worker processes (default: every core)")
     p.add_argument("--out", help="output folder (default runs/<time>-sweep-<scenario>)")
