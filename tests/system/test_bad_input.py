@@ -4,6 +4,7 @@ nothing left running (one case per item)."""
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -137,7 +138,9 @@ def live_supervisor(tmp_path_factory):
     port = free_port()
     out = tmp_path_factory.mktemp("live") / "run"
     proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", PAPER, "--external",
-                             "--run-id", LIVE_RUN, "-l", f"tcp/127.0.0.1:{port}", "--out", str(out)],
+                             "--run-id", LIVE_RUN, "-l", f"tcp/127.0.0.1:{port}", "--out", str(out),
+                             # live for every case of the module (it waits for agents that never come)
+                             "--join-timeout", "3600"],
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         with zenoh.open(make_config("client", [f"tcp/127.0.0.1:{port}"], [], None, [])) as s:
@@ -149,7 +152,13 @@ def live_supervisor(tmp_path_factory):
         proc.wait(timeout=LIMITS.event)
 
 
-CASE_NAMES = [c[0] for c in _cases(Path("/tmp"), 0)]
+def _names() -> list[str]:
+    # the cases write their files: into a folder of their own, gone once named
+    with tempfile.TemporaryDirectory() as tmp:
+        return [c[0] for c in _cases(Path(tmp), 0)]
+
+
+CASE_NAMES = _names()
 
 
 @pytest.mark.parametrize("case", CASE_NAMES)

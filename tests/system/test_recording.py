@@ -1,5 +1,6 @@
 """run.mcap, the live Foxglove server, replay and compare, on a real network run of the paper."""
 
+import contextlib
 import json
 import re
 import subprocess
@@ -135,21 +136,26 @@ def test_compare_prints_both_runs_and_the_difference(live_run, tmp_path):
     assert fig.stat().st_size > 10_000
 
 
-def test_replay_into_foxglove(live_run, tmp_path):
-    out, summary, _ = live_run
+@contextlib.contextmanager
+def _replaying_into_foxglove(out, folder, speed: str):
+    """``etcnet replay --foxglove 0`` of ``out`` at ``speed``: its port, then its clean exit."""
     proc = subprocess.Popen([sys.executable, "-m", "supervisor", "replay", str(out), "--out",
-                             str(tmp_path / "again"), "--speed", "2", "--foxglove", "0"], cwd=REPO,
+                             str(folder), "--speed", speed, "--foxglove", "0"], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        line = proc.stdout.readline()
-        port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", line).group(1))
-        busiest = 1 + summary["events"].index(max(summary["events"]))
-        seen = _watch_foxglove(port, {"/network/events", f"/agent/{busiest}/event"})
+        yield int(re.search(r"ws://127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
         assert proc.wait(timeout=120) == 0, proc.stdout.read()
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_replay_into_foxglove(live_run, tmp_path):
+    out, summary, _ = live_run
+    with _replaying_into_foxglove(out, tmp_path / "again", "2") as port:
+        busiest = 1 + summary["events"].index(max(summary["events"]))
+        seen = _watch_foxglove(port, {"/network/events", f"/agent/{busiest}/event"})
     _, ev = seen.data[f"/agent/{busiest}/event"]
     steps = json.loads(next(line for line in lines(out / "agent_summaries.jsonl")
                             if json.loads(line)["agent"] == busiest))["event_steps"]
@@ -173,18 +179,9 @@ def test_foxglove_port_taken_is_a_clear_error(live_run, tmp_path):
 def test_foxglove_probe_lists_the_channels_and_prints_messages(live_run, tmp_path):
     """`etcnet foxglove-probe`: a --foxglove server checked without the Foxglove app."""
     out, _, _ = live_run
-    proc = subprocess.Popen([sys.executable, "-m", "supervisor", "replay", str(out), "--out",
-                             str(tmp_path / "again"), "--speed", "4", "--foxglove", "0"], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", proc.stdout.readline()).group(1))
+    with _replaying_into_foxglove(out, tmp_path / "again", "4") as port:
         res = etcnet("foxglove-probe", f"ws://127.0.0.1:{port}", "--topic", "/network/consensus",
                      "--timeout", "30")
-        assert proc.wait(timeout=120) == 0, proc.stdout.read()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     assert res.returncode == 0, res.stderr
     said = res.stdout.splitlines()
     assert any(line.startswith("channel /agent/6/state (") for line in said), said[:20]
