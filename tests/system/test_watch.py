@@ -62,7 +62,10 @@ def test_every_file_of_the_run_folder_is_listed_in_docs_observing(ring10_run):
     assert proc.wait(timeout=LIMITS.run) == 0
     doc = (REPO / "docs" / "observing.md").read_text()
     table = doc[doc.index("## The run folder"):doc.index("**`summary.json`**")]
-    listed = set(re.findall(r"`([\w.<>-]+/?)", table))
+    # the first cell of each row of the table names its files
+    listed = {name for row in table.splitlines() if row.startswith("| `")
+              for name in re.findall(r"`([^`]+)`", row.split("|")[1])}
     for entry in out.iterdir():
-        name = entry.name + ("/" if entry.is_dir() and entry.name != "agents" else "")
-        assert name in listed or (entry.name == "agents" and "agents/agent-<i>.log" in table), name
+        name = {"agents": "agents/agent-<i>.log"}.get(entry.name, entry.name) + \
+            ("/" if entry.is_dir() and entry.name != "agents" else "")
+        assert name in listed, (name, sorted(listed))
