@@ -186,14 +186,15 @@ def _supervisor_seen(q: "queue.SimpleQueue[Item]", run_id: str, flags: ZenohFlag
                      until: float) -> list[Item]:
     """Wait for the token of the run's supervisor; what came meanwhile, in order."""
     early: list[Item] = []
+    began = time.time()
     while True:
         try:
             item = q.get(timeout=max(0.0, until - time.time()))
         except queue.Empty:
             raise ValueError(
                 f"RUN_ID {run_id}: no supervisor of this run on {', '.join(flags.connect)} "
-                "within --router-timeout (a local run says its id and endpoint in its first "
-                "lines and in the first line of its log.txt)") from None
+                f"within {until - began:.3g} s (a local run says its id and endpoint in its "
+                "first lines and in the first line of its log.txt)") from None
         early.append(item)
         if item[0] == "supervisor" and item[2]:
             return early
