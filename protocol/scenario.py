@@ -159,25 +159,23 @@ def load(path: str | Path) -> Scenario:
     """
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         raise ScenarioError("file", "an existing scenario file", f"no file {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        # the message ends with "(at line L, column C)": the file and the line, as an editor wants
-        raise ScenarioError(str(path), "valid TOML", str(exc)) from None
     except (OSError, UnicodeDecodeError) as exc:
         why = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
         raise ScenarioError("file", "a readable scenario file", f"{path}: {why}") from None
-    data.setdefault("name", path.stem)
-    return from_mapping(data)
+    return from_text(text, path.stem, str(path))
 
 
-def from_text(text: str, name: str) -> Scenario:
-    """A scenario from a file's text (what a run's supervisor serves, protocol/wire/messages.py)."""
+def from_text(text: str, name: str, source: str | None = None) -> Scenario:
+    """A scenario from a file's text: the file ``source``'s, or what a run's supervisor serves
+    (protocol/wire/messages.py); ``name`` unless the text has one."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario {name}", "valid TOML", str(exc)) from None
+        # the message ends with "(at line L, column C)": the file and the line, as an editor wants
+        raise ScenarioError(source or f"scenario {name}", "valid TOML", str(exc)) from None
     data.setdefault("name", name)
     return from_mapping(data)
 

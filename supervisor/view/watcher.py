@@ -4,7 +4,7 @@ A client session that listens (``transport.supervisor_link.Listener``, feeding o
 watcher blocks on): subscribers on the agents' ``status`` and ``event`` keys and the control key,
 liveliness subscribers on the agents' and the supervisor's tokens. Once the supervisor's token
 is seen it asks the supervisor's ``scenario`` queryable what the run is (docs/wire.md section
-2): the scenario, rule and init (N and the record shapes it decodes strictly), their hash, and
+3.5): the scenario, rule and init (N and the record shapes it decodes strictly), their hash, and
 the start's ``t0``, from which its wall time and ETA count. A ``--scenario`` (or ``--rule``,
 ``--init``) whose hash is not the run's is refused, naming what differs. It declares no
 publisher, queryable or token, so the run (and its supervisor, which counts tokens) cannot tell

@@ -12,8 +12,10 @@ import time
 from protocol.wire.bodies import Handshake, Ready, Start, Stop, Telemetry, STOP_REASONS
 from protocol.errors import RejectError
 from protocol.errors import REASONS
-from protocol.wire.messages import (CONTROL_KINDS, Control, Event, Expect, Inbox, Relay, Status,
-                               decode, encode)
+from protocol.fingerprint import PARTS
+from protocol.scenario import INITS, RULES
+from protocol.wire.messages import (CONTROL_KINDS, Control, Event, Expect, Inbox, Relay,
+                                    RunScenario, Status, decode, encode)
 from tests.lib.wire_samples import COUNTERS, valid_bodies
 
 RUN = "fz"
@@ -43,10 +45,13 @@ MESSAGES = st.one_of(
     st.builds(Relay, st.just(RUN), agent, count, vec(n), vec(THETA),
               st.lists(st.booleans(), min_size=N - 1, max_size=N - 1)),
     st.builds(Status, st.just(RUN), agent, st.one_of(
-        st.builds(Ready, host, st.integers(1, 2**63 - 1), digest), telemetry)),
+        st.builds(Ready, host, st.integers(1, 2**63 - 1), digest,
+                  st.fixed_dictionaries({k: host for k in PARTS})), telemetry)),
     st.builds(Control, st.just(RUN), st.one_of(
         st.builds(Handshake, digest), st.builds(Start, soon, positive),
         st.builds(Stop, st.sampled_from(STOP_REASONS)))),
+    st.builds(RunScenario, st.just(RUN), host, st.text(max_size=2000), st.sampled_from(RULES),
+              st.sampled_from(INITS), digest, st.one_of(st.none(), soon), positive),
 )
 
 
