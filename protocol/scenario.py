@@ -31,6 +31,13 @@ SCHEMA: dict[str, tuple[str, ...]] = {
 }
 TOP_LEVEL = ("name", "description")
 REQUIRED = {"system": ("A", "B"), "agents": ("x0",)}
+# the largest magnitude of any number of a scenario: every norm squares its entries, and a
+# square beyond 1.8e308 is inf (a state of 1e300 ran as events at every step, each nan)
+MAX_MAGNITUDE = 1e150
+# the most agent-steps N T / h of a run: the reference takes 30-350 us of CPU per agent-step
+# (quiet or an event at every step), about 1-10 hours at this bound, and keeps every step's
+# N states in memory (docs/cli.md "Scenarios")
+MAX_AGENT_STEPS = 10**8
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,12 +136,14 @@ class Scenario:
 
     def replace(self, *, trigger: Mapping[str, Any] | None = None,
                 run: Mapping[str, Any] | None = None, init: str | None = None) -> "Scenario":
-        """A copy with some trigger/run fields or the init mode changed."""
+        """A copy with some trigger/run fields or the init mode changed, checked as a file's."""
         out = self
         if trigger:
-            out = dataclasses.replace(out, trigger=dataclasses.replace(out.trigger, **trigger))
+            out = dataclasses.replace(out, trigger=_trigger({**dataclasses.asdict(out.trigger),
+                                                             **trigger}))
         if run:
-            out = dataclasses.replace(out, run=dataclasses.replace(out.run, **run))
+            out = dataclasses.replace(out, run=_run({**dataclasses.asdict(out.run), **run}))
+            _check_work(out.run, out.N)
         if init is not None:
             out = dataclasses.replace(out, init=_choice(init, INITS, "predictor.init"))
         return out
@@ -150,15 +159,24 @@ def load(path: str | Path) -> Scenario:
     """
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         raise ScenarioError("file", "an existing scenario file", f"no file {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("file", "valid TOML", str(exc)) from None
     except (OSError, UnicodeDecodeError) as exc:
         why = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
         raise ScenarioError("file", "a readable scenario file", f"{path}: {why}") from None
-    data.setdefault("name", path.stem)
+    return from_text(text, path.stem, str(path))
+
+
+def from_text(text: str, name: str, source: str | None = None) -> Scenario:
+    """A scenario from a file's text: the file ``source``'s, or what a run's supervisor serves
+    (protocol/wire/messages.py); ``name`` unless the text has one."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        # the message ends with "(at line L, column C)": the file and the line, as an editor wants
+        raise ScenarioError(source or f"scenario {name}", "valid TOML", str(exc)) from None
+    data.setdefault("name", name)
     return from_mapping(data)
 
 
@@ -175,11 +193,13 @@ def from_mapping(data: Mapping[str, Any]) -> Scenario:
     c = _number(sys_d["c"], "system.c", positive=True) if "c" in sys_d else None
     graph = GraphSpec(_adjacency(graph_d))
     x0 = _matrix(data["agents"]["x0"], "agents.x0", rows=graph.N, cols=n)
+    run = _run(data.get("run", {}))
+    _check_work(run, graph.N)
     return Scenario(
         system=SystemSpec(A, B, K, c), graph=graph, x0=x0,
         trigger=_trigger(data.get("trigger", {})),
         init=_choice(data.get("predictor", {}).get("init", "relay"), INITS, "predictor.init"),
-        run=_run(data.get("run", {})),
+        run=run,
         name=_string(data.get("name", "scenario"), "name"),
         description=_string(data.get("description", ""), "description"),
     )
@@ -225,6 +245,9 @@ def _matrix(value: Any, field: str, rows: int | None = None, cols: int | None = 
     arr = np.array(value, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise ScenarioError(field, expected, "a non-finite entry (nan or inf)")
+    if np.abs(arr).max() > MAX_MAGNITUDE:
+        raise ScenarioError(field, f"{expected} of magnitude <= {MAX_MAGNITUDE:g}",
+                            f"the entry {arr.flat[np.abs(arr).argmax()]:g}")
     if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
         raise ScenarioError(field, _shape_text(rows, cols), f"shape {arr.shape}")
     arr.setflags(write=False)
@@ -263,6 +286,8 @@ def _number(value: Any, field: str, positive: bool = False, nonneg: bool = False
         raise ScenarioError(field, "a finite " + kind.removeprefix("a "), repr(value))
     if (positive and value <= 0) or (nonneg and value < 0):
         raise ScenarioError(field, kind, repr(value))
+    if abs(value) > MAX_MAGNITUDE:
+        raise ScenarioError(field, f"{kind} of magnitude <= {MAX_MAGNITUDE:g}", repr(value))
     return float(value)
 
 
@@ -307,3 +332,12 @@ def _run(d: Mapping[str, Any]) -> RunSpec:
     if abs(spec.steps * spec.h - spec.T) > 1e-9 * spec.T:
         raise ScenarioError("run.T", "a whole number of steps run.h", f"T/h = {spec.T / spec.h:g}")
     return spec
+
+
+def _check_work(run: RunSpec, N: int) -> None:
+    """Refuse a step so small (or T so long) that the reference would run for days."""
+    work = N * run.T / run.h
+    if work > MAX_AGENT_STEPS:
+        raise ScenarioError("run.h", f"a step giving at most {MAX_AGENT_STEPS:.0e} agent-steps "
+                            f"N T / h (h >= {N * run.T / MAX_AGENT_STEPS:.3g} for N = {N}, T = "
+                            f"{run.T:g} s)", f"h = {run.h:g}: {work:.3g} agent-steps")

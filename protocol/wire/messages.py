@@ -6,7 +6,8 @@ Grouped by direction:
 - agent -> supervisor: :class:`Status` (a body of kind ready, telemetry, summary, clock);
 - supervisor -> agents: :class:`Control` (a body of kind handshake, start, stop);
 - an agent's id, claimed at its join: :class:`Claim` (the payload of a query to the
-  supervisor) and :class:`Grant` (the supervisor's reply).
+  supervisor) and :class:`Grant` (the supervisor's reply);
+- supervisor -> anyone who asks: :class:`RunScenario` (the reply of its ``scenario`` queryable).
 
 Bodies are typed and checked field by field in :mod:`protocol.wire.bodies`.
 
@@ -24,10 +25,11 @@ import msgpack
 import numpy as np
 
 from protocol.wire import fields as fl
-from protocol.wire.bodies import CONTROL_BODIES, STATUS_BODIES, data_of, parse
+from protocol.wire.bodies import CONTROL_BODIES, HASH, STATUS_BODIES, data_of, parse
 from protocol.core import Record
 from protocol.errors import RejectError
 from protocol.handshake import HandshakeMsg
+from protocol.scenario import INITS, RULES
 
 # 2: ids claimed at the join (Claim, Grant); an agent declares nothing of its id before
 VERSION = 2
@@ -136,7 +138,23 @@ class Grant:
     resume: bool        # ``agent`` is one of the claim's ``resume`` ids: restore its checkpoint
 
 
-MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control, Claim, Grant)}
+@dataclass(frozen=True)
+class RunScenario:
+    """What the run is (supervisor -> a watcher): the scenario file's text, under ``rule`` and
+    ``init``, its ``hash``; ``t0`` and ``scale`` once the start went out (``t0`` None before)."""
+
+    TYPE: ClassVar[str] = "scenario"
+    run: str
+    name: str
+    text: str
+    rule: str
+    init: str
+    hash: str
+    t0: float | None
+    scale: float
+
+
+MESSAGES = {cls.TYPE: cls for cls in (Event, Relay, Status, Control, Claim, Grant, RunScenario)}
 # a status or control message is an envelope; its kind says which body the data is
 BODIES = {Status: STATUS_BODIES, Control: CONTROL_BODIES}
 CONTROL_KINDS = tuple(CONTROL_BODIES)
@@ -151,7 +169,7 @@ def _wire_fields(cls: type) -> set[str]:
 WIRE_FIELDS = {cls: _wire_fields(cls) for cls in MESSAGES.values()}
 
 
-def encode(msg: Event | Relay | Status | Control | Claim | Grant) -> bytes:
+def encode(msg: Event | Relay | Status | Control | Claim | Grant | RunScenario) -> bytes:
     """The one encoding: a msgpack map with ``v`` and ``type`` first; bodies as kind and data."""
     body = {"v": VERSION, "type": msg.TYPE}
     for f in fields(msg):
@@ -225,6 +243,11 @@ _TEXT = fl.text()
 _FLAG = fl.boolean()
 _POSITIVE = fl.integer(1)
 _REFUSED = fl.text(choices=("", *REFUSALS))
+# a scenario file's text: a thousand agents' Laplacian is a few MB of TOML
+SCENARIO_TEXT_MAX = 2**24
+SCENARIO_FIELDS = {"name": fl.text(), "text": fl.text(max_len=SCENARIO_TEXT_MAX),
+                   "rule": fl.text(choices=RULES), "init": fl.text(choices=INITS), "hash": HASH,
+                   "t0": fl.optional(fl.instant()), "scale": fl.real(positive=True)}
 
 
 def _check(msg: Any, ex: Expect) -> None:
@@ -232,6 +255,10 @@ def _check(msg: Any, ex: Expect) -> None:
         return
     if isinstance(msg, (Claim, Grant)):
         _check_claiming(msg, ex)
+        return
+    if isinstance(msg, RunScenario):
+        for name, check in SCENARIO_FIELDS.items():
+            check(getattr(msg, name), ex, name)
         return
     _AGENT(msg.agent, ex, "agent")
     if ex.key_agent is not None and msg.agent != ex.key_agent:

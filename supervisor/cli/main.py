@@ -44,6 +44,8 @@ COMMANDS = (
     Command("compare", "compare", "two runs side by side: events, errors, settle times"),
     Command("delay-proxy", "delay_proxy", "a TCP proxy that delays every byte (tc netem stand-in)"),
     Command("deploy", "deploy", "the manifests of a run for an orchestrator (k8s: Kubernetes)"),
+    Command("foxglove-probe", "foxglove_probe", "check a --foxglove server without the Foxglove "
+            "app: its channels and a few messages"),
 )
 
 
@@ -61,7 +63,7 @@ class Version(argparse.Action):
             found = version("etcnet")
         except PackageNotFoundError:
             found = "unknown (not installed)"
-        print(f"etcnet {found}")
+        print(f"etcnet {found}")  # on stdout, as argparse's own version action: a pipe gets it
         parser.exit(0)
 
 

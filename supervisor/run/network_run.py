@@ -22,9 +22,9 @@ from protocol.wire import keys
 from protocol.model import PREDICTOR_RULES
 from transport.settings import agent_user
 from protocol.wire.bodies import Handshake, Ready, Start, Stop, Summary, Telemetry, data_of
-from protocol.fingerprint import fingerprint
+from protocol.fingerprint import difference, fingerprint_parts
 from protocol.errors import RejectError
-from protocol.wire.messages import Claim, Control, Expect, Inbox, Status, decode, encode
+from protocol.wire.messages import Claim, Control, Expect, Inbox, RunScenario, Status, decode, encode
 from protocol.scenario import Scenario
 from supervisor.run.claims import Claims
 from supervisor.run.clock_check import measure
@@ -95,14 +95,15 @@ class Supervisor:
     Parameters
     ----------
     connect : callable
-        ``connect(put)``: the run's :class:`SupervisorLink`, its callbacks feeding ``put``.
+        ``connect(put, scenario)``: the run's :class:`SupervisorLink`, its callbacks feeding
+        ``put``, its scenario queryable answering ``scenario()``.
     fault : callable, optional
         A test hook: called at the start of the monitor phase (``tests/test_endings.py``
         raises from it to show how an unexpected exception ends a run).
     """
 
-    def __init__(self, connect: Callable[[Callable[[Item], None]], SupervisorLink], sc: Scenario,
-                 opts: RunOptions, fault: Callable[[], None] | None = None) -> None:
+    def __init__(self, connect: Callable[[Callable[[Item], None], Callable[[], bytes]], SupervisorLink],
+                 sc: Scenario, opts: RunOptions, fault: Callable[[], None] | None = None) -> None:
         self.sc, self.opts, self.fault = sc, opts, fault
         self.run = opts.run_id
         self.rec = Recorder(opts.out)
@@ -114,7 +115,7 @@ class Supervisor:
         n, N = sc.n, sc.N
         theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
         self.inbox = Inbox(Expect(self.run, None, n, theta, N, sc.run.steps, time.time))
-        self.hash = fingerprint(sc)
+        self.hash, self.parts = fingerprint_parts(sc)
         # every callback only queues; the main thread blocks on the queue (no polling)
         self.q: queue.SimpleQueue[Item] = queue.SimpleQueue()
         self.router_check = True  # check the router at the next wake
@@ -126,7 +127,9 @@ class Supervisor:
         # id is held while its agent's token (the set the dashboard shows) or claimant's is live
         self.claims = Claims(self.run, N, time.time, lambda k: k in self.view.alive,
                              lambda: self.fleet.started, lambda line, echo: self.rec.log(line, echo=echo))
-        self.link = connect(self.q.put)
+        # what a watcher is told the run is: the file as it was read for this run
+        self.scenario_text = Path(opts.scenario_path).read_text()
+        self.link = connect(self.q.put, self._scenario_reply)
         self.restarter = Restarter(self.launcher, self.fleet, self.rec, self._checkpoints(),
                                    self._agent_argv, self._watch) if opts.restart else None
 
@@ -253,7 +256,8 @@ class Supervisor:
         readies = self.fleet.readies()
         for agent, ready in sorted(readies.items()):
             if ready["hash"] != self.hash:
-                raise StartRefused(f"agent {agent} runs another scenario, rule or init: hash "
+                raise StartRefused(f"agent {agent} runs another scenario, rule or init: its "
+                                   f"{difference(self.parts, ready['parts'])}; hash "
                                    f"{ready['hash']} against the supervisor's {self.hash}")
         return len(readies) == self.sc.N
 
@@ -339,6 +343,12 @@ class Supervisor:
             self.fleet.finish()
 
     # ---- messages ---------------------------------------------------------------
+    def _scenario_reply(self) -> bytes:
+        """The reply of the scenario queryable (on Zenoh's thread: it only reads)."""
+        sc = self.sc
+        return encode(RunScenario(self.run, sc.name, self.scenario_text, sc.trigger.rule, sc.init,
+                                  self.hash, self.p.t0, self.opts.scale))
+
     def _control(self, body: Handshake | Start | Stop) -> None:
         self.link.publish(encode(Control(self.run, body)))
 

@@ -4,6 +4,7 @@ nothing left running (one case per item)."""
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -17,16 +18,67 @@ from tests.lib.runs import LIMITS, REPO, SCENARIOS, jsonl_has, wait_for
 PAPER = str(SCENARIOS / "paper.toml")
 LIVE_RUN = "live-run-1"
 FULL_RUN = "full-run-1"
+# two agents hearing only each other and a third alone: no directed spanning tree
+ISLANDS = "laplacian = [[1, -1, 0], [-1, 1, 0], [0, 0, 0]]"
 
 
-def _cases(tmp: Path, live_port: int, full_port: int = 0) -> list[tuple[str, list[str], str]]:
-    """(case, argv after 'etcnet', what the line must name)."""
+def _variant(tmp: Path, name: str, *changes: tuple[str, str]) -> str:
+    """paper.toml with each (old, new) replaced once; ``laplacian`` means its whole matrix
+    and the 6 initial states become 3 (a graph of 3 agents)."""
+    text = Path(PAPER).read_text()
+    for old, new in changes:
+        if old == "laplacian":
+            start = text.index("laplacian = [")
+            text = text[:start] + new + text[text.index("]\n\n", start) + 1:]
+            text = text.replace("[0.7, 0.0], [0.8, -0.1], [0.4, -0.2]]", "]").replace("], ]", "]]")
+            continue
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    path = tmp / f"{name}.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def _scenario_cases(tmp: Path) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
+    """Scenario mistakes the maths cannot take, refused where the value enters."""
+    no_k = ("K = [[-2.2, -1.1]]\n", "")
+    return [
+        ("no spanning tree, K designed", ["check", _variant(tmp, "islands", no_k, ("laplacian", ISLANDS))],
+         "graph.spanning_tree"),
+        ("adjacency all zeros", ["simulate", _variant(tmp, "zeros", no_k, (
+            "laplacian", "adjacency = [[0, 0, 0], [0, 0, 0], [0, 0, 0]]"))], "graph.spanning_tree"),
+        ("gain design without a finite solution", ["run", _variant(
+            tmp, "care", no_k, ("B = [[1.0], [1.0]]", "B = [[1e140], [1e140]]")),
+            "--out", str(tmp / "o6")], "system.A, system.B"),
+        ("entry beyond the magnitude the norms take", ["simulate", _variant(
+            tmp, "huge", ("[0.4, 0.3]", "[1e300, 0.3]"))], "agents.x0"),
+        ("one-step map overflows", ["simulate", _variant(
+            tmp, "overflow", ("A = [[0.0, 1.0], [-1.0, 0.0]]", "A = [[1e5, 1.0], [-1.0, 0.0]]"))],
+         "run.h"),
+        ("step too small", ["simulate", _variant(tmp, "tiny", ("h = 0.01", "h = 1e-7"))],
+         ("run.h", "1e+08 agent-steps")),
+        ("TOML syntax error", ["check", _variant(tmp, "syntax", ("h = 0.01", "h = 0.01 0.02"))],
+         (str(tmp / "syntax.toml"), "line 33")),
+    ]
+
+
+def _cases(tmp: Path, live_port: int, full_port: int = 0
+           ) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
+    """(case, argv after 'etcnet', what the line must name: a string or all of a tuple)."""
     a_file = tmp / "a-file"
     a_file.write_text("x")
     binary = tmp / "binary.toml"
     binary.write_bytes(b"\xff\xfe\x00garbage")
     run = ["run", PAPER, "--out", str(tmp / "out")]
-    return [
+    held = tmp / "held"  # an earlier simulate's folder, as simulate --out leaves it
+    held.mkdir(exist_ok=True)
+    for name in ("trajectories.csv", "errors.csv", "events.csv", "summary.json"):
+        (held / name).write_text("x")
+    return [*_scenario_cases(tmp),
+        ("simulate --out a folder that holds files", ["simulate", PAPER, "--out", str(held)],
+         ("--out", "--overwrite")),
+        ("compare a simulate --out folder", ["compare", str(held), str(held)],
+         ("etcnet simulate --out", "not a run folder")),
         ("scale zero", [*run, "--scale", "0"], "--scale"),
         ("scale negative", [*run, "--scale", "-1"], "--scale"),
         ("scale nan", [*run, "--scale", "nan"], "--scale"),
@@ -60,6 +112,16 @@ def _cases(tmp: Path, live_port: int, full_port: int = 0) -> list[tuple[str, lis
                                              "--out", str(tmp / "o5")], "--run-id"),
         ("router unreachable", [*run, "-e", "tcp/127.0.0.1:1", "--router-timeout", "1"], "-e"),
         ("cfg without colon", [*run, "--cfg", "nonsense"], "--cfg"),
+        ("watch with another scenario than the run's", [
+            "watch", LIVE_RUN, "-e", f"tcp/127.0.0.1:{live_port}", "--scenario",
+            str(SCENARIOS / "ring10.toml"), "--for", "20"], ("--scenario", "[graph]")),
+        ("watch with another rule than the run's", [
+            "watch", LIVE_RUN, "-e", f"tcp/127.0.0.1:{live_port}", "--rule", "zero-input",
+            "--for", "20"], ("--rule", "rule predictor (not zero-input)")),
+        ("watch a run nobody runs", ["watch", "nobody", "-e", f"tcp/127.0.0.1:{live_port}",
+                                     "--router-timeout", "2"], "RUN_ID nobody"),
+        ("watch where no router answers, for 2 s", ["watch", "r", "-e", "tcp/127.0.0.1:1",
+                                                     "--for", "2"], "-e"),
     ]
 
 
@@ -74,7 +136,9 @@ def _ours() -> set[int]:
             cwd = os.readlink(proc / "cwd")
         except OSError:
             continue
-        if cwd == str(REPO) and (b"-m agent" in cmd or b"-m supervisor" in cmd):
+        # a title (transport/title.py) from the moment it is set, the command line before
+        if cwd == str(REPO) and (cmd.startswith(b"etcnet ") or b"-m agent" in cmd
+                                 or b"-m supervisor" in cmd):
             found.add(int(proc.name))
     return found
 
@@ -87,6 +151,7 @@ def live_supervisor(tmp_path_factory):
     # it waits for agents as long as the module's cases take (the default join timeout is 60 s)
     proc = subprocess.Popen([sys.executable, "-m", "supervisor", "run", PAPER, "--external",
                              "--run-id", LIVE_RUN, "-l", f"tcp/127.0.0.1:{port}", "--out", str(out),
+                             # live for every case of the module (it waits for agents that never come)
                              "--join-timeout", "3600"],
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -118,7 +183,13 @@ def full_run(tmp_path_factory):
         proc.wait(timeout=LIMITS.run)  # it stops its agents and writes its report first
 
 
-CASE_NAMES = [c[0] for c in _cases(Path("/tmp"), 0)]
+def _names() -> list[str]:
+    # the cases write their files: into a folder of their own, gone once named
+    with tempfile.TemporaryDirectory() as tmp:
+        return [c[0] for c in _cases(Path(tmp), 0)]
+
+
+CASE_NAMES = _names()
 
 
 @pytest.mark.parametrize("case", CASE_NAMES)
@@ -134,6 +205,6 @@ def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor,
     err = res.stderr.strip()
     assert res.returncode == 2, (res.returncode, err, res.stdout[-500:])
     assert "\n" not in err and "Traceback" not in err, err
-    assert named in err, err
+    assert all(n in err for n in ((named,) if isinstance(named, str) else named)), err
     assert _ours() - before - {live_pid} == set(), "processes left running"
     print(f"\n{case}: {err}")
