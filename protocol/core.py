@@ -16,6 +16,7 @@ import numpy as np
 from protocol.matrices import block_of, others
 from protocol.model import Model
 from protocol.network import Track
+from protocol.rules import Boundary, Rule
 from protocol.stepmaths import step_maths
 
 DEFAULT_HISTORY = 1024
@@ -27,7 +28,8 @@ NOISE_BATCH = 256
 PLAN_STEPS = 32
 # rebuilt from the scenario on restore, not checkpointed
 _REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others",
-            "plan")  # the plan: planned again from the state
+            "plan",  # the plan: planned again from the state
+            "rule", "decide", "on_event")  # the rule's: its memory is the state
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,7 +92,12 @@ class AgentCore:
         self.n, self.H = model.n, history
         self.delay, self.h = sc.run.delay, sc.run.h
         self.sigma = sc.run.sigma
-        self.periodic = sc.trigger.rule == "periodic"
+        # the rule's hooks, None where it keeps the default (protocol/rules.py): the default
+        # trigger, error >= threshold, is then tested inline, the very same comparison
+        self.rule = rule = model.rule
+        self.decide = None if type(rule).fires is Rule.fires else rule.fires
+        self.on_event = None if type(rule).event is Rule.event else rule.event
+        self.memory = rule.start(agent_id, model.N)
         self.rng = np.random.default_rng([sc.run.seed, agent_id])
         self.noise_scale = self.sigma * np.sqrt(self.h)
         self.maths = step_maths(model.Ad, model.Bd, model.K, model.error_map, model.net.floats)
@@ -163,7 +170,11 @@ class AgentCore:
         self._plant_and_predictors()
         self._apply_due(self.s - self.delay)
         self._measure()
-        if self.periodic or self.error_norm >= self.threshold:
+        if self.decide is None:
+            fire = self.error_norm >= self.threshold
+        else:
+            fire, self.memory = self.decide(self._boundary(), self.memory)
+        if fire:
             return self.fresh_record()
         return None
 
@@ -174,7 +185,7 @@ class AgentCore:
         between the two). A quiet step of the float arithmetic is done in one piece
         (:meth:`_quiet`), with the very same operations in the same order.
         """
-        # the one-piece step is the float arithmetic's (a predictor rule, hence never periodic)
+        # the one-piece step is the float arithmetic's (a rule with records carrying thetahat)
         if self.maths.floats and not self.pending:
             quiet = self._quiet()
             if quiet is not None:
@@ -192,16 +203,16 @@ class AgentCore:
         """The quiet step from the plan, or None (nothing changed) when none can be made.
 
         Returns False for a quiet step done, or the event's record (control done too). The
-        step of :meth:`advance` and :meth:`control` with no record due (and not the periodic
-        rule), the same arithmetic (the maths object's, in :meth:`_plan`) without the lookups
-        and checks that only a record needs.
+        step of :meth:`advance` and :meth:`control` with no record due, the same arithmetic
+        (the maths object's, in :meth:`_plan`) and the same trigger without the lookups and
+        checks that only a record needs.
         """
         plan = self.plan
         if not plan:
             plan = self.plan = self._plan()
             if not plan:
                 return None
-        self.x, self.error_norm, self.threshold, u, moved = plan.pop()
+        self.x, self.error_norm, self.threshold, u, moved, self.memory = plan.pop()
         self.s = s = self.s + 1
         self.hist_x[s % self.H] = self.x
         if moved is not None:  # a track entered its next block at this step
@@ -230,14 +241,15 @@ class AgentCore:
         return len(self.plan), bool(self.plan) and self.plan[0][3] is None
 
     def _plan(self) -> list:
-        """The next quiet steps, last first: ``(x, ||e||, threshold, u, moved)`` each.
+        """The next quiet steps, last first: ``(x, ||e||, threshold, u, moved, memory)`` each.
 
         Up to :data:`PLAN_STEPS` (one with a disturbance, whose draws must follow the steps
         taken), ending at an event (its ``u`` None: it comes from the new record). A track
         that leaves its block moves to the next one in the plan only (``moved``: the own
         track and the received ones of that step, installed when the step is taken), so a
         plan dropped by a record leaves the core as it was. Valid while no record is applied:
-        :meth:`step` drops it then. Planned at once, the arithmetic runs hot.
+        :meth:`step` drops it then. Planned at once, the arithmetic runs hot. The rule's
+        memory is planned along (it is a value: a dropped plan leaves the core's as it was).
         """
         s, own, net, m = self.s, self.own, self.net, self.maths
         if own.ahead is None:
@@ -245,6 +257,7 @@ class AgentCore:
         tracks = {j: self.recv[j] for j in self.weights}
         x, u, plan = self.x, self.u, []
         threshold, degree, scale = self.model.threshold, self.degree, self.noise_scale
+        decide, memory = self.decide, self.memory
         # plans end on a grid of PLAN_STEPS with a phase per agent: planned (and let pass)
         # at the same steps, N agents woke together to plan, a burst every PLAN_STEPS steps
         length = 1 if self.sigma > 0 else (self.plan_phase - s - 1) % PLAN_STEPS + 1
@@ -257,14 +270,34 @@ class AgentCore:
             x = m.plant(x, u, self._draw() if self.sigma > 0 else None, scale)
             xhat = own.ahead[t - own.base - 1]
             err, thr = m.error(xhat, x), threshold(t)
-            if err >= thr:
-                plan.append((x, err, thr, None, moved))
+            if decide is None:
+                fire = err >= thr
+            else:
+                fire, memory = self._decide_ahead(t, err, thr, x, xhat, tracks, memory)
+            if fire:
+                plan.append((x, err, thr, None, moved, memory))
                 break
             u = m.control(degree, xhat, [(a, tracks[j].ahead[t - tracks[j].base - 1])
                                          for j, a in self.weights.items()])
-            plan.append((x, err, thr, u, moved))
+            plan.append((x, err, thr, u, moved, memory))
         plan.reverse()
         return plan
+
+    def _decide_ahead(self, t: int, err: float, thr: float, x, xhat, tracks: dict, memory):
+        """The rule's decision at planned step t (its tracks are the plan's, moved ahead)."""
+        def neighbours() -> list:
+            return [(j, a, tracks[j].ahead[t - tracks[j].base - 1]) for j, a in self.weights.items()]
+        b = Boundary(self.id, self.model.N, t, self.h, err, thr, x, xhat, neighbours)
+        return self.decide(b, memory)
+
+    def _boundary(self) -> Boundary:
+        """What this agent knows at its boundary now, for the rule."""
+        s, net, recv = self.s, self.net, self.recv
+
+        def neighbours() -> list:
+            return [(j, a, recv[j].at(net, s)) for j, a in self.weights.items()]
+        return Boundary(self.id, self.model.N, s, self.h, self.error_norm, self.threshold,
+                        self.x, self.xhat(), neighbours)
 
     def control(self) -> None:
         """Phase 5: with ``delay = 0`` first apply this boundary's records, then ``u_i``."""
@@ -314,6 +347,8 @@ class AgentCore:
         self.plan = []
         self.counters.events += 1
         self.counters.event_steps.append(self.s)
+        if self.on_event is not None:
+            self.memory = self.on_event(self._boundary(), self.memory)
         if self.model.rebase:
             self._rebase()
         return self._event()

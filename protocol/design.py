@@ -10,7 +10,7 @@ from scipy.linalg import solve_continuous_are
 
 from protocol.errors import TheoryError
 from protocol.matrices import closed_loop_eigs, hops, nonzero_laplacian_eigs, pi_matrix
-from protocol.scenario import Scenario
+from protocol.scenario import RULES, Scenario
 from protocol.threads import one_blas_thread
 
 # Step 3 needs c > 1 / min Re lambda_k; this margin matches the 1.1 factor of the paper's example
@@ -134,6 +134,9 @@ def format_report(sc: Scenario, rep: CheckReport) -> str:
     if sc.trigger.rule == "predictor-rebase":
         lines.append("note: predictor-rebase (input-error trigger, re-based records) is outside "
                      "Theorem 1: these checks hold for its closed loop, its savings are measured, not proved")
+    elif sc.trigger.rule not in RULES:
+        lines.append(f"note: rule {sc.trigger.spec} is outside Theorem 1 (the paper's trigger "
+                     "only): these checks hold for the closed loop, its trigger is measured")
     lines.extend(f"FAIL {f}" for f in rep.failures)
     lines.append("result: " + ("ok" if rep.ok else "refused"))
     return "\n".join(lines)

@@ -7,7 +7,8 @@ ahead is ``record_step(j) @ zeta_j``; the predictor ``thetahat_i`` advances by
 or for ``predictor-zoh`` and ``predictor-rebase`` the sampled-data loop itself.
 The cores run all of them as one map of network vectors, ``net``
 (protocol/network.py); ``record_step`` and ``theta_step`` are the paper's form of it,
-kept for the tests that check the two agree.
+kept for the tests that check the two agree. Which map a rule uses is its ``prediction``
+(protocol/rules.py).
 """
 
 from __future__ import annotations
@@ -24,11 +25,9 @@ from protocol.network import NetworkMap
 from protocol.scenario import Scenario
 from protocol.threads import one_blas_thread
 
-PREDICTOR_RULES = ("predictor", "predictor-zoh", "predictor-rebase")
-# rules whose model is the sampled-data loop the agents run (Ad, Bd K), one step at a time
-ZOH_RULES = ("predictor-zoh", "predictor-rebase")
-# rules that trigger on the input's error |K e_i| / ||K|| and re-base their records
-REBASE_RULES = ("predictor-rebase",)
+# prediction models advanced by a one-step map as it is (the sampled-data loop, Ad and Bd K;
+# a held state, the identity), not by the expm of a generator
+DISCRETE = ("sampled", "none")
 
 
 # models built ahead, by fingerprint: filled only by prebuild() (agent/forkserver.py)
@@ -74,7 +73,8 @@ class Model:
         self.adj = sc.graph.adjacency
         self.N, self.n, self.m = sc.N, sc.n, sc.system.m
         self.h = sc.run.h
-        self.rule = sc.trigger.rule
+        self.rule = sc.trigger.instance
+        self.prediction = self.rule.prediction
         self.Ad, self.Bd = zoh(self.A, self.B, self.h)
         self._record: dict[int, np.ndarray] = {}
         self._theta: dict[int, np.ndarray] = {}
@@ -85,32 +85,35 @@ class Model:
             (tr.c0 + tr.c1 * np.exp(-tr.alpha * steps * self.h)).tolist()))
         # the error reaches the loop only through K e_i: trigger on it, scaled by the
         # spectral norm so that c0, c1 keep the units of ||e_i||
-        self.rebase = self.rule in REBASE_RULES
-        self.error_map = self.K / np.linalg.norm(self.K, 2) if self.rebase else None
+        self.rebase = self.rule.rebase
+        input_error = self.rule.error == "input"
+        self.error_map = self.K / np.linalg.norm(self.K, 2) if input_error else None
         lap = sc.graph.laplacian if self.has_theta else None
-        self.net = NetworkMap(*self._pair(), lap, self.h, discrete=self.rule in ZOH_RULES,
-                              steps=sc.run.steps)
+        self.net = NetworkMap(*self._pair(), lap, self.h,
+                              discrete=self.prediction in DISCRETE, steps=sc.run.steps)
 
     @property
     def has_theta(self) -> bool:
         """Whether records carry ``thetahat`` and agents run the predictor (9)."""
-        return self.rule in PREDICTOR_RULES
+        return self.rule.carries_theta
 
     @property
     def theta_size(self) -> int:
         return (self.N - 1) * self.n if self.has_theta else 0
 
     def _pair(self) -> tuple[np.ndarray, np.ndarray]:
-        if self.rule in ZOH_RULES:
+        if self.prediction == "sampled":
             return self.Ad, self.Bd @ self.K
+        if self.prediction == "none":
+            return np.eye(self.n), np.zeros_like(self.BK)  # the state held: F = I
         return self.A, self.BK
 
     def record_step(self, j: int) -> np.ndarray:
         """One-step map of agent j's record (0-based j)."""
         if j not in self._record:
             if not self.has_theta:
-                self._record[j] = expm(self.A * self.h)
-            elif self.rule in ZOH_RULES:
+                self._record[j] = self.net.F
+            elif self.prediction == "sampled":
                 Ad, BdK = self._pair()
                 self._record[j] = m_matrix(Ad, BdK, self.adj, j, self.theta_step(j))
             else:
@@ -120,15 +123,15 @@ class Model:
     def theta_step(self, i: int) -> np.ndarray:
         """One-step map of ``thetahat_i``: ``expm(Omega_i h)`` or ``Omega_i^d``."""
         if i not in self._theta:
-            if self.rule in ZOH_RULES:
+            if self.prediction == "sampled":
                 self._theta[i] = omega(*self._pair(), self.adj, i)
             else:
                 self._theta[i] = expm(omega(self.A, self.BK, self.adj, i) * self.h)
         return self._theta[i]
 
     def trigger_error(self, e: np.ndarray) -> float:
-        """What the trigger compares with the threshold: ``||e_i||``, or under
-        ``predictor-rebase`` ``||K e_i|| / ||K||`` (spectral norm)."""
+        """What the trigger compares with the threshold: ``||e_i||``, or under a rule whose
+        ``error`` is ``"input"`` ``||K e_i|| / ||K||`` (spectral norm)."""
         # sqrt of the dot product is what np.linalg.norm computes, without its overhead
         if self.error_map is not None:
             e = self.error_map @ e

@@ -15,9 +15,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from protocol import ruleload
 from protocol.errors import ScenarioError
+from protocol.rules import RULES, Rule, join_spec, split_spec  # noqa: F401  (RULES: re-exported)
 
-RULES = ("predictor", "zero-input", "periodic", "predictor-zoh", "predictor-rebase")
 INITS = ("relay", "neighbors")
 
 # section -> allowed keys; anything else in a file is an error
@@ -25,7 +26,7 @@ SCHEMA: dict[str, tuple[str, ...]] = {
     "system": ("A", "B", "K", "c"),
     "graph": ("laplacian", "adjacency"),
     "agents": ("x0",),
-    "trigger": ("rule", "c0", "c1", "alpha"),
+    "trigger": ("rule", "c0", "c1", "alpha", "params"),
     "predictor": ("init",),
     "run": ("h", "T", "delay", "seed", "sigma", "scale"),
 }
@@ -77,12 +78,35 @@ class GraphSpec:
 
 @dataclass(frozen=True)
 class TriggerSpec:
-    """Trigger rule and threshold ``c0 + c1 exp(-alpha t)``."""
+    """Trigger rule, its parameters and the threshold ``c0 + c1 exp(-alpha t)``.
+
+    ``rule`` names the rule (protocol/ruleload.py), ``params`` are ``[trigger.params]`` as
+    sorted pairs, ``folder`` is where the scenario file lies (a user module is looked for
+    there first); ``instance`` is the rule object, bound and checked at construction.
+    """
 
     rule: str = "predictor"
     c0: float = 0.0
     c1: float = 0.6
     alpha: float = 0.4
+    params: tuple[tuple[str, Any], ...] = ()
+    folder: str | None = dataclasses.field(default=None, compare=False, repr=False)
+    instance: Rule = dataclasses.field(init=False, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        params = self.params.items() if isinstance(self.params, Mapping) else self.params
+        object.__setattr__(self, "params", tuple(sorted(params)))
+        object.__setattr__(self, "instance", ruleload.bind(self.rule, dict(self.params), self.folder))
+
+    def __reduce__(self):
+        # the rule object is rebuilt where the copy lands (a sweep's worker process): a user
+        # module is found there by name and folder, not by pickle
+        return TriggerSpec, (self.rule, self.c0, self.c1, self.alpha, self.params, self.folder)
+
+    @property
+    def spec(self) -> str:
+        """The rule with its parameters, as ``--rule`` takes it: ``periodic(period=12)``."""
+        return join_spec(self.rule, dict(self.params))
 
 
 @dataclass(frozen=True)
@@ -114,6 +138,10 @@ class Scenario:
     name: str = "scenario"
     description: str = ""
 
+    def __post_init__(self) -> None:
+        # the rule runs once here as the core will run it: a broken one is refused at load
+        self.trigger.instance.probe(self.N, self.n)
+
     @property
     def N(self) -> int:
         return self.graph.N
@@ -122,10 +150,21 @@ class Scenario:
     def n(self) -> int:
         return self.system.n
 
-    def with_rule(self, rule: str) -> "Scenario":
-        """The same scenario under another trigger rule."""
-        _choice(rule, RULES, "trigger.rule")
-        return dataclasses.replace(self, trigger=dataclasses.replace(self.trigger, rule=rule))
+    def with_rule(self, rule: "str | type[Rule]") -> "Scenario":
+        """The same scenario under another trigger rule: a name, ``module:Name`` or either with
+        ``(key=value,...)``, or a :class:`~protocol.rules.Rule` subclass of this process.
+
+        Without parameters the scenario's ``[trigger.params]`` are kept for the same rule, and
+        the rule's defaults are taken for another.
+        """
+        if isinstance(rule, str):
+            name, params = split_spec(rule, "trigger.rule")
+        else:
+            name, params = ruleload.register(rule), {}
+        if not params and name == self.trigger.rule:
+            params = dict(self.trigger.params)
+        return dataclasses.replace(self, trigger=dataclasses.replace(self.trigger, rule=name,
+                                                                     params=params))
 
     def replace(self, *, trigger: Mapping[str, Any] | None = None,
                 run: Mapping[str, Any] | None = None, init: str | None = None) -> "Scenario":
@@ -159,11 +198,12 @@ def load(path: str | Path) -> Scenario:
         why = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
         raise ScenarioError("file", "a readable scenario file", f"{path}: {why}") from None
     data.setdefault("name", path.stem)
-    return from_mapping(data)
+    return from_mapping(data, str(path.resolve().parent))
 
 
-def from_mapping(data: Mapping[str, Any]) -> Scenario:
-    """Build a :class:`Scenario` from an already parsed TOML mapping."""
+def from_mapping(data: Mapping[str, Any], folder: str | None = None) -> Scenario:
+    """Build a :class:`Scenario` from an already parsed TOML mapping; a user rule's module is
+    looked for in ``folder`` first (the scenario file's)."""
     _check_keys(data)
     sys_d, graph_d = data["system"], data.get("graph", {})
     A = _matrix(sys_d["A"], "system.A")
@@ -177,7 +217,7 @@ def from_mapping(data: Mapping[str, Any]) -> Scenario:
     x0 = _matrix(data["agents"]["x0"], "agents.x0", rows=graph.N, cols=n)
     return Scenario(
         system=SystemSpec(A, B, K, c), graph=graph, x0=x0,
-        trigger=_trigger(data.get("trigger", {})),
+        trigger=_trigger(data.get("trigger", {}), folder),
         init=_choice(data.get("predictor", {}).get("init", "relay"), INITS, "predictor.init"),
         run=_run(data.get("run", {})),
         name=_string(data.get("name", "scenario"), "name"),
@@ -195,6 +235,10 @@ def _check_keys(data: Mapping[str, Any]) -> None:
         if not isinstance(value, dict):
             raise ScenarioError(key, "a [table]", type(value).__name__)
         for sub in value:
+            if (key, sub) == ("trigger", "params"):
+                if not isinstance(value[sub], dict):
+                    raise ScenarioError("trigger.params", "a [trigger.params] table", type(value[sub]).__name__)
+                continue  # checked by the rule itself, whose parameters they are
             if sub not in SCHEMA[key]:
                 raise ScenarioError(f"{key}.{sub}", f"one of {list(SCHEMA[key])}", "an unknown key")
     for section, keys in REQUIRED.items():
@@ -284,13 +328,14 @@ def _choice(value: Any, options: tuple[str, ...], field: str) -> str:
     return value
 
 
-def _trigger(d: Mapping[str, Any]) -> TriggerSpec:
+def _trigger(d: Mapping[str, Any], folder: str | None) -> TriggerSpec:
     base = TriggerSpec()
     return TriggerSpec(
-        rule=_choice(d.get("rule", base.rule), RULES, "trigger.rule"),
+        rule=_string(d.get("rule", base.rule), "trigger.rule"),
         c0=_number(d.get("c0", base.c0), "trigger.c0", nonneg=True),
         c1=_number(d.get("c1", base.c1), "trigger.c1", positive=True),
         alpha=_number(d.get("alpha", base.alpha), "trigger.alpha", positive=True),
+        params=d.get("params", {}), folder=folder,
     )
 
 
