@@ -12,8 +12,8 @@ from typing import Callable
 
 from agent import checkpoint
 from agent.node import AgentOptions
-from protocol.flags import OneLineParser, add_zenoh_flags, integer, number, run_id
-from protocol.scenario import INITS, RULES, Scenario, load
+from protocol.flags import OneLineParser, add_zenoh_flags, integer, number, rule_spec, run_id
+from protocol.scenario import INITS, Scenario, load
 
 # path -> scenario: ``load`` itself, or a cache of it (agent/forkserver.py)
 Loader = Callable[[str], Scenario]
@@ -25,7 +25,8 @@ def parser() -> OneLineParser:
     p.add_argument("scenario")
     p.add_argument("--id", type=integer(1), required=True, help="1-based agent id")
     p.add_argument("--run", type=run_id, required=True, help="run id given by the supervisor")
-    p.add_argument("--rule", choices=RULES)
+    p.add_argument("--rule", type=rule_spec, help="the rule and its parameters, as the "
+                   "supervisor gives them (docs/rules.md)")
     p.add_argument("--init", choices=INITS)
     p.add_argument("--telemetry-every", type=integer(1), default=5, metavar="STEPS",
                    help="at least STEPS steps between two telemetry messages, and at most "

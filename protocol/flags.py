@@ -71,3 +71,17 @@ def run_id(text: str) -> str:
     if not RUN_ID.fullmatch(text):
         raise argparse.ArgumentTypeError(f"expected 1-64 letters, digits, '_', '.' or '-', found {text!r}")
     return text
+
+
+def rule_spec(text: str) -> str:
+    """An argparse type: a trigger rule, ``NAME`` or ``module:Name``, either with
+    ``(key=value,...)``; its syntax checked here, the rule itself when the scenario loads
+    (its module may lie in the scenario's folder)."""
+    from protocol.errors import ScenarioError
+    from protocol.rules import split_spec
+
+    try:
+        split_spec(text)
+    except ScenarioError as exc:
+        raise argparse.ArgumentTypeError(f"expected {exc.expected}, found {exc.found}") from None
+    return text.strip()

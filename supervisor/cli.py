@@ -13,10 +13,12 @@ from typing import Sequence
 from protocol.design import check, format_report
 from supervisor.scenarios import PAPER, scenario_from_args
 from protocol.errors import EtcnetError, TheoryError
-from protocol.flags import OneLineParser, add_zenoh_flags, integer, number
-from protocol.scenario import INITS, RULES, load
+from protocol.flags import OneLineParser, add_zenoh_flags, integer, number, rule_spec
+from protocol.scenario import INITS, load
 
 LONG_SIMULATION = 50_000  # agent-steps beyond which simulate draws a progress bar
+RULE_HELP = ("a built-in rule (predictor, zero-input, periodic, predictor-zoh, predictor-rebase), "
+             "module:Name or an installed rule, either with (key=value,...): docs/rules.md")
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -37,7 +39,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with progress_bar(sc.run.steps, f"simulate {sc.name} (N = {sc.N})",
                       show=sc.N * sc.run.steps >= LONG_SIMULATION) as advance:
         summary, trace = simulate(sc, progress=advance)
-    summary = {"scenario": sc.name, "rule": sc.trigger.rule, "init": sc.init, **summary}
+    summary = {"scenario": sc.name, "rule": sc.trigger.spec, "init": sc.init, **summary}
     if args.out:
         out = Path(args.out)
         write_trace(trace, out)
@@ -45,7 +47,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"{sc.name} [{sc.trigger.rule}, init {sc.init}]: events {summary['events']} "
+        print(f"{sc.name} [{sc.trigger.spec}, init {sc.init}]: events {summary['events']} "
               f"(total {summary['events_total']}), final consensus error "
               f"{summary['consensus_error_final']:.3e}")
     return 0
@@ -102,7 +104,7 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("scenario")
     s = sub.add_parser("simulate", help="run the reference simulator")
     s.add_argument("scenario")
-    s.add_argument("--rule", choices=RULES)
+    s.add_argument("--rule", type=rule_spec, help=RULE_HELP)
     s.add_argument("--init", choices=INITS)
     s.add_argument("--out", help="folder for CSV trajectories, errors, events")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -144,7 +146,7 @@ def parser() -> argparse.ArgumentParser:
     wa = sub.add_parser("watch", help="the dashboard of a running run from any host, read-only")
     wa.add_argument("run_id", metavar="RUN_ID")
     wa.add_argument("--scenario", help="the run's scenario (default: scenarios/paper.toml)")
-    wa.add_argument("--rule", choices=RULES)
+    wa.add_argument("--rule", type=rule_spec, help=RULE_HELP)
     wa.add_argument("--init", choices=INITS)
     wa.add_argument("--credentials", metavar="FILE",
                     help="'user:password' file for a --secure run, e.g. secrets/supervisor.cred")

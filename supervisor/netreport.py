@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from protocol.reference import SETTLE_LEVEL, consensus_error, settle_time, simulate, summarize
+from protocol.ruleload import module_origin
 from protocol.scenario import Scenario
 from supervisor import figures
 from supervisor.dashboard import COLLAPSE_ABOVE
@@ -106,6 +107,19 @@ def _restarts(p: "Progress", scale: float) -> list[dict]:
     return out
 
 
+def _copy_rule_module(sc: Scenario, out: Path) -> None:
+    """A rule module that lies beside the scenario file goes beside its copy too, where a
+    reader of the run folder (replay, compare, etcnet.RunFolder) looks first."""
+    origin, folder = module_origin(sc.trigger.rule), sc.trigger.folder
+    if origin is None or folder is None or origin.parent != Path(folder):
+        return
+    if origin.is_dir():
+        shutil.copytree(origin, out / origin.name, ignore=shutil.ignore_patterns("__pycache__"),
+                        dirs_exist_ok=True)
+    else:
+        shutil.copyfile(origin, out / origin.name)
+
+
 def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected: dict,
                   rec: Recorder) -> dict:
     """Write ``summary.json``, figures and ``report.md``; return the summary."""
@@ -114,7 +128,7 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
     net["reference"] = ref
     net["scale"] = opts.scale
     net["run_id"] = opts.run_id
-    net["scenario"], net["rule"], net["init"] = sc.name, sc.trigger.rule, sc.init
+    net["scenario"], net["rule"], net["init"] = sc.name, sc.trigger.spec, sc.init
     # the wall instants that put log lines and telemetry on the sim clock (run.mcap, replay)
     net["t0"], net["log_wall0"] = p.t0, rec.wall_start
     complete = x is not None and net["final_step"] == sc.run.steps
@@ -131,6 +145,7 @@ def write_outputs(sc: Scenario, opts: "RunOptions", p: "Progress", sup_rejected:
     scenario_copy = opts.out / "scenario.toml"  # what replay and run.mcap re-read
     if not scenario_copy.exists():
         shutil.copyfile(opts.scenario_path, scenario_copy)
+        _copy_rule_module(sc, opts.out)
     figs = _figures(sc, opts, x, e, steps, trace) if x is not None else {}
     (opts.out / "report.md").write_text(_report(sc, net, figs))
     many = sc.N > COLLAPSE_ABOVE  # totals only: a list of 100 counts is no log line
@@ -237,7 +252,7 @@ def _agent_table(net: dict) -> list[str]:
 
 def _report(sc: Scenario, net: dict, figs: dict) -> str:
     ref = net["reference"]
-    lines = [f"# etcnet run {net['run_id']}: {sc.name}, rule {sc.trigger.rule}", "",
+    lines = [f"# etcnet run {net['run_id']}: {sc.name}, rule {sc.trigger.spec}", "",
              f"N = {sc.N} agent processes over Zenoh, h = {sc.run.h} s, T = {sc.run.T} s, "
              f"delay = {sc.run.delay}, scale {net['scale']:g}, init {sc.init}."]
     lines += ["", sentence(net, sc.run.steps)]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -43,6 +44,11 @@ def write_json(obj: dict, path: Path) -> None:
     """Pretty JSON with a trailing newline."""
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(obj, indent=2) + "\n")
+
+
+def label(text: str) -> str:
+    """``text`` fit for a file name: ``periodic(period=12)`` -> ``periodic-period-12``."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-")
 
 
 def fresh_folder(out: Path, overwrite: bool, flag: str = "--out") -> Path:

@@ -33,31 +33,45 @@ class Point:
     events: float
     rms_error: float
     final_error: float
+    period: int | None = None  # the periodic family's grid (None: a threshold rule)
 
 
 def _pool(errors: Sequence[float]) -> float:
     return float(np.sqrt(np.mean(np.square(errors))))
 
 
+def _period(value) -> int | None:
+    # a row's period: an int, or empty / None (a threshold rule, or a CSV of before periods)
+    return int(value) if value not in (None, "") else None
+
+
 def points(rows: Iterable[Mapping]) -> dict[str, list[Point]]:
     """Per rule, every grid point with its seeds pooled (the ``periodic`` floor included)."""
     groups: dict[tuple, list[Mapping]] = defaultdict(list)
     for r in rows:
-        groups[(r["rule"], float(r["c0"]), float(r["c1"]), float(r["alpha"]))].append(r)
+        groups[(r["rule"], float(r["c0"]), float(r["c1"]), float(r["alpha"]),
+                _period(r.get("period")))].append(r)
     out: dict[str, list[Point]] = defaultdict(list)
-    for (rule, c0, c1, alpha), rs in groups.items():
+    for (rule, c0, c1, alpha, period), rs in groups.items():
         out[rule].append(Point(rule, c0, c1, alpha, len(rs),
                                float(np.mean([float(r["events"]) for r in rs])),
                                _pool([float(r["rms_error"]) for r in rs]),
-                               _pool([float(r["final_error"]) for r in rs])))
-    return {rule: sorted(ps, key=lambda p: (p.c0, p.c1, p.alpha)) for rule, ps in out.items()}
+                               _pool([float(r["final_error"]) for r in rs]), period))
+    return {rule: sorted(ps, key=lambda p: (p.period or 1, p.c0, p.c1, p.alpha))
+            for rule, ps in out.items()}
 
 
 def noise_floor(pts: Mapping[str, list[Point]], metric: str = "rms_error") -> float:
-    """The error of the ``periodic`` run (every agent publishes every step)."""
+    """The error of the ``periodic`` run every step (every agent publishes every step)."""
     if FLOOR_RULE not in pts:
         raise ValueError(f"rows: expected {FLOOR_RULE!r} runs for the noise floor, found none")
-    return getattr(pts[FLOOR_RULE][0], metric)
+    return getattr(pts[FLOOR_RULE][0], metric)  # sorted by period: every step first
+
+
+def families(pts: Mapping[str, list[Point]]) -> list[str]:
+    """The rules compared in the table and figures: every rule but the floor alone (the
+    ``periodic`` runs every step); ``periodic`` swept over periods is one of them."""
+    return [rule for rule, ps in pts.items() if rule != FLOOR_RULE or len(ps) > 1]
 
 
 def envelope(pts: Sequence[Point], metric: str = "rms_error") -> list[tuple[float, float]]:
@@ -86,8 +100,8 @@ def matched(pts: Mapping[str, list[Point]], levels: Sequence[float], metric: str
             ) -> dict[str, list[float | None]]:
     """Per rule (the floor excepted), events needed at each multiple of the noise floor."""
     floor = noise_floor(pts, metric)
-    return {rule: [events_at(envelope(ps, metric), m * floor) for m in levels]
-            for rule, ps in pts.items() if rule != FLOOR_RULE}
+    return {rule: [events_at(envelope(pts[rule], metric), m * floor) for m in levels]
+            for rule in families(pts)}
 
 
 def table(pts: Mapping[str, list[Point]], levels: Sequence[float], baseline: str,
@@ -119,7 +133,7 @@ def figure(pts: Mapping[str, list[Point]], path: Path, title: str,
     noise floor and the matched levels (RMS panel) as vertical lines."""
     from supervisor import figures
 
-    shown = [r for r in (rules or pts) if r in pts and r != FLOOR_RULE]
+    shown = [r for r in (rules or pts) if r in families(pts)]
     panels = []
     for metric in METRICS:
         curves = {rule: ([(getattr(p, metric), p.events) for p in pts[rule]], envelope(pts[rule], metric))

@@ -19,10 +19,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 from protocol import keys
-from protocol.model import PREDICTOR_RULES
 from protocol.netconfig import agent_user
 from protocol.bodies import Handshake, Ready, Start, Stop, Summary, Telemetry, data_of
-from protocol.fingerprint import fingerprint
+from protocol.fingerprint import fingerprint, halves
+from protocol.ruleload import SHORT, identity
 from protocol.messages import Control, Expect, Inbox, Status, encode
 from protocol.scenario import Scenario
 from supervisor.clocks import measure
@@ -108,7 +108,7 @@ class Supervisor:
         self.trace: str | None = None  # the traceback of an unexpected error, if one ended the run
         self.view = View(sc.N, sc.run.h, sc.run.T)
         n, N = sc.n, sc.N
-        theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
+        theta = (N - 1) * n if sc.trigger.instance.carries_theta else 0
         self.inbox = Inbox(Expect(self.run, None, n, theta, N, sc.run.steps, time.time))
         self.hash = fingerprint(sc)
         # every callback only queues; the main thread blocks on the queue (no polling)
@@ -197,7 +197,7 @@ class Supervisor:
     def _agent_argv(self, i: int) -> list[str]:
         argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
                 "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
-                "--rule", self.sc.trigger.rule, "--init", self.sc.init,
+                "--rule", self.sc.trigger.spec, "--init", self.sc.init,
                 "--supervisor-grace", str(self.opts.supervisor_grace), "--parent", str(os.getpid()),
                 *self.opts.agent_flags]
         if self.opts.secrets is not None:
@@ -216,9 +216,19 @@ class Supervisor:
         readies = self.fleet.readies()
         for agent, ready in sorted(readies.items()):
             if ready["hash"] != self.hash:
-                raise StartRefused(f"agent {agent} runs another scenario, rule or init: hash "
-                                   f"{ready['hash']} against the supervisor's {self.hash}")
+                raise StartRefused(self._refusal(agent, ready["hash"]))
         return len(readies) == self.sc.N
+
+    def _refusal(self, agent: int, theirs: str) -> str:
+        """What differs, as far as the fingerprint's halves tell (protocol/fingerprint.py)."""
+        if halves(theirs)[0] != halves(self.hash)[0]:
+            return (f"agent {agent} runs another scenario or init: hash {theirs} against the "
+                    f"supervisor's {self.hash}")
+        tr = self.sc.trigger
+        source = identity(tr.rule, tr.folder)["source"]
+        ours = f"rule {tr.spec}" + (f", source sha256 {source[:SHORT]}" if source else "")
+        return (f"agent {agent} runs another rule (its name, parameters or source differ): hash "
+                f"{theirs} against the supervisor's {self.hash} ({ours})")
 
     def _check_clocks(self) -> None:
         # t0 is a wall-clock instant: an agent whose clock is off runs its boundaries off

@@ -12,13 +12,13 @@ from typing import TYPE_CHECKING, Callable
 
 from protocol import sched
 from protocol.errors import ScenarioError
-from protocol.flags import integer, number, run_id
+from protocol.flags import integer, number, rule_spec, run_id
 from protocol.netconfig import SUPERVISOR_USER, tls
-from protocol.scenario import INITS, RULES
+from protocol.scenario import INITS
 from protocol import keys
 from supervisor.launcher import LAUNCHERS
 from supervisor.foxglove_live import add_foxglove_flag, start_live
-from supervisor.outputs import fresh_folder
+from supervisor.outputs import fresh_folder, label
 from supervisor.endings import ENDINGS, Signals
 from transport.liveliness import live_tokens
 from transport.session import open_session, quiet_logs
@@ -39,7 +39,8 @@ MAX_WALL_S = 86400.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="default: scenarios/paper.toml")
-    p.add_argument("--rule", choices=RULES)
+    p.add_argument("--rule", type=rule_spec, help="a built-in rule, module:Name or an installed "
+                   "rule, either with (key=value,...): docs/rules.md")
     p.add_argument("--init", choices=INITS)
     p.add_argument("--out", help="run folder (default runs/<time>-<scenario>-<rule>); an existing "
                    "one is refused unless --overwrite")
@@ -116,7 +117,7 @@ def main(args: argparse.Namespace) -> int:
                          f"of wall time, more than a day (expected >= {sc.run.T / MAX_WALL_S:.3g})")
     run_id = args.run_id or secrets.token_hex(4)
     out = Path(args.out) if args.out else Path("runs") / (
-        time.strftime("%Y%m%d-%H%M%S") + f"-{sc.name}-{sc.trigger.rule}-{run_id}")
+        time.strftime("%Y%m%d-%H%M%S") + f"-{sc.name}-{label(sc.trigger.spec)}-{run_id}")
     if args.connect:
         mode, endpoint, listen = args.mode or "client", args.connect[0], args.listen
     else:
@@ -142,7 +143,7 @@ def main(args: argparse.Namespace) -> int:
             _no_other_supervisor(session, run_id)
         sup = Supervisor(lambda put: SupervisorLink(session, run_id, put, opts.client), sc, opts,
                          _fault_hook())
-        sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.rule}, N = {sc.N}, scale {scale:g}, "
+        sup.rec.log(f"run {run_id}: {sc.name}, rule {sc.trigger.spec}, N = {sc.N}, scale {scale:g}, "
                     f"{mode} session on {endpoint}; folder {out}")
         live = None
         try:

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from protocol.design import check
+from protocol.errors import ScenarioError
 from protocol.scenario import Scenario, load
 
 REPO = Path(__file__).resolve().parents[1]
@@ -17,7 +18,10 @@ def scenario_from_args(path: str | None, rule: str | None = None, init: str | No
     """Load, override and check a scenario; refuse a Theorem 1 violation unless forced."""
     sc = load(path or PAPER)
     if rule:
-        sc = sc.with_rule(rule)
+        try:
+            sc = sc.with_rule(rule)
+        except ScenarioError as exc:  # named as the user gave it
+            raise ScenarioError(f"--rule {exc.field}", exc.expected, exc.found) from None
     if init:
         sc = sc.replace(init=init)
     if overrides:

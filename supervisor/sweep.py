@@ -6,6 +6,11 @@ The error metric: for each run, the RMS of the consensus error ``||delta(t)||``
 the noise sets the error); a grid point pools its seeds as the RMS over the seeds.
 The ``periodic`` rule (every agent publishes every step) gives the noise floor, and
 each rule is compared at multiples of it, read off its Pareto envelope over the grid.
+
+A rule of the ``periodic`` family in ``--rules`` (``periodic``, ``periodic(prediction=sampled)``)
+is the time-triggered baseline tuned to the same error (Antunes and Hespanha): its grid is
+``--periods``, every agent sending every p steps at its own phase, in place of the thresholds.
+Any rule ``--rule`` takes may be swept, a user's own included (docs/rules.md).
 """
 
 from __future__ import annotations
@@ -23,17 +28,23 @@ from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
+from protocol import ruleload
 from protocol.design import resolve_gain
-from protocol.errors import EtcnetError
+from protocol.errors import EtcnetError, ScenarioError
 from protocol.reference import consensus_error, simulate
-from protocol.scenario import RULES, Scenario
+from protocol.rules import join_spec, split_spec
+from protocol.scenario import Scenario
 from supervisor import pareto
+from supervisor.outputs import label
 from supervisor.scenarios import scenario_from_args
 
-DEFAULT_RULES = ("zero-input", "predictor", "predictor-zoh", "predictor-rebase")
+DEFAULT_RULES = ("zero-input", "predictor", "predictor-zoh", "predictor-rebase", "periodic")
 DEFAULT_LEVELS = (1.14, 1.26, 1.5)
 DEFAULT_C0 = (0.0025, 0.004, 0.006, 0.01, 0.015, 0.025, 0.04, 0.06)
-FIELDS = ("rule", "c0", "c1", "alpha", "seed", "events", "rms_error", "final_error", "seconds")
+# the periodic family's grid: every step up to past the instability of the paper's example
+DEFAULT_PERIODS = (1, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20)
+FIELDS = ("rule", "c0", "c1", "alpha", "period", "seed", "events", "rms_error", "final_error",
+          "seconds")
 
 
 class SweepError(EtcnetError):
@@ -44,16 +55,31 @@ class SweepError(EtcnetError):
 class Job:
     """One reference run of the sweep."""
 
-    rule: str
+    rule: str  # the rule as --rules names it (a family of the table)
     c0: float
     c1: float
     alpha: float
     seed: int
+    period: int | None = None  # a periodic rule's period (None: a rule of the threshold grid)
+
+    @property
+    def spec(self) -> str:
+        """The rule to run: ``rule`` with this job's period."""
+        if self.period is None:
+            return self.rule
+        name, params = split_spec(self.rule)
+        return join_spec(name, {**params, "period": self.period})
+
+
+def periodic_family(rule: str) -> bool:
+    """Whether ``rule`` (a --rules item) is swept over periods rather than thresholds."""
+    return split_spec(rule)[0] == pareto.FLOOR_RULE
 
 
 @dataclass(frozen=True, eq=False)
 class Sweep:
-    """What to run: the scenario (gain resolved), the rules, the grid, the seeds, the window."""
+    """What to run: the scenario (gain resolved), the rules, the grid, the seeds, the window,
+    and the periods of the periodic family."""
 
     scenario: Scenario
     rules: tuple[str, ...]
@@ -62,13 +88,23 @@ class Sweep:
     alpha: tuple[float, ...]
     seeds: tuple[int, ...]
     window: tuple[float, float]
+    periods: tuple[int, ...] = (1,)
 
     def jobs(self) -> list[Job]:
-        """``periodic`` once per seed (it has no threshold), every other rule on the grid."""
+        """``periodic`` every step once per seed (the floor), a rule of the periodic family at
+        each period, every other rule on the threshold grid."""
         tr = self.scenario.trigger
-        out = [Job(pareto.FLOOR_RULE, tr.c0, tr.c1, tr.alpha, s) for s in self.seeds]
+        floor = [Job(pareto.FLOOR_RULE, tr.c0, tr.c1, tr.alpha, s, 1) for s in self.seeds]
+        # the floor runs first, or where periodic is listed (the rows, and tables, in that order)
+        out = [] if pareto.FLOOR_RULE in self.rules else floor
         for rule in self.rules:
-            if rule != pareto.FLOOR_RULE:
+            if periodic_family(rule):
+                fixed = split_spec(rule)[1].get("period")
+                out += floor if rule == pareto.FLOOR_RULE else []
+                out += [Job(rule, tr.c0, tr.c1, tr.alpha, s, p)
+                        for p in ((fixed,) if fixed else self.periods) for s in self.seeds
+                        if (rule, p) != (pareto.FLOOR_RULE, 1)]
+            else:
                 out += [Job(rule, *g, s) for g in itertools.product(self.c0, self.c1, self.alpha)
                         for s in self.seeds]
         return out
@@ -84,11 +120,12 @@ def window_rms(err: np.ndarray, h: float, window: tuple[float, float]) -> float:
 def run_job(scenario: Scenario, window: tuple[float, float], job: Job) -> dict:
     """One reference run; the CSV row of it."""
     start = time.perf_counter()
-    sc = scenario.with_rule(job.rule).replace(
+    sc = scenario.with_rule(job.spec).replace(
         trigger={"c0": job.c0, "c1": job.c1, "alpha": job.alpha}, run={"seed": job.seed})
     summary, trace = simulate(sc)
     err = consensus_error(trace.x)
-    return {"rule": job.rule, "c0": job.c0, "c1": job.c1, "alpha": job.alpha, "seed": job.seed,
+    return {"rule": job.rule, "c0": job.c0, "c1": job.c1, "alpha": job.alpha, "period": job.period,
+            "seed": job.seed,
             "events": summary["events_total"], "rms_error": window_rms(err, sc.run.h, window),
             "final_error": float(err[-1]), "seconds": time.perf_counter() - start}
 
@@ -111,6 +148,8 @@ def execute(sweep: Sweep, processes: int | None = None, progress: bool | None = 
     a progress bar when stderr is a terminal. Rows come back in job order."""
     jobs = sweep.jobs()
     processes = processes or len(os.sched_getaffinity(0))
+    if not all(ruleload.importable(split_spec(r)[0]) for r in sweep.rules):
+        processes = 1  # a rule class of this process only (a notebook's): no worker finds it
     show = sys.stderr.isatty() if progress is None else progress
     if processes == 1:
         results = (run_job(sweep.scenario, sweep.window, j) for j in jobs)
@@ -121,7 +160,8 @@ def execute(sweep: Sweep, processes: int | None = None, progress: bool | None = 
     with ctx.Pool(processes, _init_worker, (sweep.scenario, sweep.window)) as pool:
         rows = _collect(pool.imap_unordered(_work, jobs), len(jobs), show)
     order = {j: k for k, j in enumerate(jobs)}
-    return sorted(rows, key=lambda r: order[Job(r["rule"], r["c0"], r["c1"], r["alpha"], r["seed"])])
+    return sorted(rows, key=lambda r: order[Job(r["rule"], r["c0"], r["c1"], r["alpha"], r["seed"],
+                                                r["period"])])
 
 
 def _collect(results: Iterator[dict], total: int, show: bool) -> list[dict]:
@@ -169,11 +209,13 @@ def write_outputs(sweep: Sweep, rows: Sequence[Mapping], out: Path, levels: Sequ
              f"seeds {_span(sweep.seeds)}")
     pareto.figure(pts, out / "pareto.png", f"{sc.name}: events against error", levels)
     for rule in sweep.rules:
-        if rule != pareto.FLOOR_RULE:
-            pareto.figure(pts, out / f"pareto-{rule}.png", f"{sc.name}: {rule}", levels, [rule])
+        if rule in pareto.families(pts):
+            pareto.figure(pts, out / f"pareto-{label(rule)}.png", f"{sc.name}: {rule}", levels, [rule])
     floor = pareto.noise_floor(pts)
+    periodic = [r for r in sweep.rules if periodic_family(r)]
+    periods = f"; periods (steps) {list(sweep.periods)} for {', '.join(periodic)}" if periodic else ""
     text = (f"Sweep of {where}; c0 in {list(sweep.c0)}, c1 in {list(sweep.c1)}, alpha in "
-            f"{list(sweep.alpha)}; {len(rows)} runs in {seconds:.0f} s.\n\n"
+            f"{list(sweep.alpha)}{periods}; {len(rows)} runs in {seconds:.0f} s.\n\n"
             f"Error: RMS of `||delta(t)||` over t in [{sweep.window[0]:g}, {sweep.window[1]:g}] s, "
             f"pooled over the seeds; noise floor (`periodic`) {floor:.4g}. Events after t = 0, "
             f"mean over the seeds, read off each rule's Pareto envelope over the grid (log-linear "
@@ -214,19 +256,48 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
-def parse_rules(text: str) -> tuple[str, ...]:
-    rules = tuple(r.strip() for r in text.split(",") if r.strip())
-    bad = [r for r in rules if r not in RULES]
-    if not rules or bad:
-        raise SweepError(f"--rules: expected comma-separated rules of {list(RULES)}, found {text!r}")
-    return rules
+def parse_rules(text: str, scenario: Scenario) -> tuple[str, ...]:
+    """Comma-separated rules as ``--rule`` takes them (a comma inside ``(...)`` is a rule's),
+    each found and its parameters checked on ``scenario``."""
+    rules, depth, item = [], 0, ""
+    for ch in text + ",":
+        depth += (ch == "(") - (ch == ")")
+        if ch == "," and depth == 0:
+            rules += [item.strip()] if item.strip() else []
+            item = ""
+        else:
+            item += ch
+    if not rules:
+        raise SweepError(f"--rules: expected comma-separated rules, found {text!r}")
+    for rule in rules:
+        try:
+            scenario.with_rule(rule)
+        except ScenarioError as exc:
+            raise SweepError(f"--rules: {rule}: {exc}") from None
+    return tuple(rules)
+
+
+def parse_periods(text: str) -> tuple[int, ...]:
+    """``"1,2,4,8"``: the periodic family's periods, distinct integers >= 1."""
+    try:
+        periods = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        periods = ()
+    if not periods or min(periods) < 1 or len(set(periods)) != len(periods):
+        raise SweepError(f"--periods: expected distinct comma-separated steps >= 1, found {text!r}")
+    return periods
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The flags of ``etcnet sweep``."""
     p.add_argument("scenario")
     p.add_argument("--rules", default=",".join(DEFAULT_RULES),
-                   help="comma-separated rules (periodic is always run, for the noise floor)")
+                   help="comma-separated rules as --rule takes them, a user's own included "
+                   "(periodic every step is always run, for the noise floor; a periodic rule "
+                   "listed is swept over --periods)")
+    p.add_argument("--periods", default=",".join(map(str, DEFAULT_PERIODS)),
+                   help="steps between two events of one agent, for the periodic rules of --rules "
+                   "(the tuned time-triggered baseline)")
     p.add_argument("--c0", default=",".join(map(str, DEFAULT_C0)), help="threshold floors to sweep")
     p.add_argument("--c1", help="threshold amplitudes (default: the scenario's)")
     p.add_argument("--alpha", help="threshold decay rates (default: the scenario's)")
@@ -256,18 +327,19 @@ def sweep_from_args(args: argparse.Namespace) -> Sweep:
     if len(window) != 2 or not 0 <= window[0] < window[1] <= T + 1e-9:
         raise SweepError(f"--window: expected 'a,b' with 0 <= a < b <= T = {T:g}, found {args.window!r}")
     tr = sc.trigger
-    return Sweep(sc, parse_rules(args.rules), parse_floats(args.c0, "--c0"),
+    return Sweep(sc, parse_rules(args.rules, sc), parse_floats(args.c0, "--c0"),
                  parse_floats(args.c1, "--c1", True) if args.c1 else (tr.c1,),
                  parse_floats(args.alpha, "--alpha", True) if args.alpha else (tr.alpha,),
-                 parse_seeds(args.seeds), (float(window[0]), float(window[1])))
+                 parse_seeds(args.seeds), (float(window[0]), float(window[1])),
+                 parse_periods(args.periods))
 
 
 def main(args: argparse.Namespace) -> int:
     sweep = sweep_from_args(args)
     levels = parse_floats(args.levels, "--levels", True)
-    if args.baseline not in sweep.rules or args.baseline == pareto.FLOOR_RULE:
-        raise SweepError(f"--baseline: expected one of --rules {list(sweep.rules)} other than "
-                         f"periodic, found {args.baseline!r}")
+    if args.baseline not in sweep.rules:
+        raise SweepError(f"--baseline: expected one of --rules {list(sweep.rules)}, found "
+                         f"{args.baseline!r}")
     if args.jobs is not None and args.jobs < 1:
         raise SweepError(f"--jobs: expected a number of processes >= 1, found {args.jobs}")
     out = Path(args.out) if args.out else Path("runs") / (

@@ -21,7 +21,6 @@ from typing import Any
 from protocol import keys
 from protocol.bodies import data_of
 from protocol.messages import Expect, Inbox, Status
-from protocol.model import PREDICTOR_RULES
 from protocol.netconfig import client_credentials, tls
 from supervisor.dashboard import Dashboard, View
 from supervisor.foxglove_live import LiveServer
@@ -105,7 +104,7 @@ def main(args: argparse.Namespace) -> int:
     conf = make_config("client", args.connect, args.listen, args.config, args.cfg, extra)
     quiet_logs()
     view = View(sc.N, sc.run.h, sc.run.T)
-    theta = (sc.N - 1) * sc.n if sc.trigger.rule in PREDICTOR_RULES else 0
+    theta = (sc.N - 1) * sc.n if sc.trigger.instance.carries_theta else 0
     end = None if args.seconds is None else time.time() + args.seconds
     say = lambda line: print(f"etcnet watch: {line}", flush=True)  # noqa: E731
     with open_session(conf, args.connect, say) as session:
