@@ -18,8 +18,30 @@ PAPER = str(SCENARIOS / "paper.toml")
 LIVE_RUN = "live-run-1"
 
 
+RULES_OF_A_USER = {
+    "needs.py": "from protocol.rules import Param, Rule\n\n\nclass Gain(Rule):\n"
+                "    params = {'gain': Param(float, above=0.0)}\n",
+    "broken.py": "raise RuntimeError('this module does not import')\n",
+    "magic.py": "from protocol.rules import Rule\n\n\nclass Magic(Rule):\n    prediction = 'magic'\n",
+    "floaty.py": "from protocol.rules import Rule\n\n\nclass Floaty(Rule):\n"
+                 "    def fires(self, b, memory):\n        return b.error - b.threshold\n",
+}
+
+
+def user_scenario(folder: Path, rule: str, params: str = "") -> Path:
+    """The paper's example under ``rule``, with the rule modules above beside it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for file, text in RULES_OF_A_USER.items():
+        (folder / file).write_text(text)
+    text = Path(PAPER).read_text().replace('rule = "predictor"', f'rule = "{rule}"')
+    path = folder / f"{rule.partition(':')[0]}.toml"
+    path.write_text(text.replace("[predictor]", f"[trigger.params]\n{params}\n\n[predictor]"))
+    return path
+
+
 def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str]]:
     """(case, argv after 'etcnet', what the line must name)."""
+    user = tmp / "user"
     a_file = tmp / "a-file"
     a_file.write_text("x")
     binary = tmp / "binary.toml"
@@ -50,6 +72,29 @@ def _cases(tmp: Path, live_port: int) -> list[tuple[str, list[str], str]]:
                                              "--out", str(tmp / "o5")], "--run-id"),
         ("router unreachable", [*run, "-e", "tcp/127.0.0.1:1", "--router-timeout", "1"], "-e"),
         ("cfg without colon", [*run, "--cfg", "nonsense"], "--cfg"),
+        # a rule of one's own (docs/rules.md): found, its parameters and its contract checked
+        ("rule not importable", [*run, "--rule", "nosuch.module:Rule"], "nosuch.module"),
+        ("rule module raises", ["run", str(user_scenario(user, "broken:Rule")), "--out",
+                                str(tmp / "o6")], "RuntimeError: this module does not import"),
+        ("rule class missing", [*run, "--rule", "examples.rules.dynamic:Nope"], "'Nope'"),
+        ("rule name unknown", [*run, "--rule", "no-such-rule"], "etcnet.rules"),
+        ("rule spec garbled", [*run, "--rule", "periodic(period=2"], "--rule"),
+        ("rule parameter missing", ["run", str(user_scenario(user, "needs:Gain")), "--out",
+                                    str(tmp / "o7")], "trigger.params.gain"),
+        ("rule parameter ill-typed", ["run", str(user_scenario(user, "periodic", 'period = "12"')),
+                                      "--out", str(tmp / "o8")], "trigger.params.period"),
+        ("rule parameter ill-typed on the command line", [*run, "--rule", "periodic(period=1.5)"],
+         "trigger.params.period"),
+        ("rule parameter unknown", [*run, "--rule", "periodic(speed=2)"], "trigger.params.speed"),
+        ("rule prediction unknown", ["run", str(user_scenario(user, "magic:Magic")), "--out",
+                                     str(tmp / "o9")], "prediction"),
+        ("rule fires out of shape", ["run", str(user_scenario(user, "floaty:Floaty")), "--out",
+                                     str(tmp / "o10")], "fires()"),
+        ("sweep rule ill-typed", ["sweep", PAPER, "--rules", "zero-input,periodic(period=0)",
+                                  "--out", str(tmp / "o11")], "--rules"),
+        ("sweep periods zero", ["sweep", PAPER, "--periods", "0,4", "--out", str(tmp / "o12")],
+         "--periods"),
+        ("simulate rule not importable", ["simulate", PAPER, "--rule", "nosuch:Rule"], "nosuch"),
     ]
 
 
@@ -103,3 +148,42 @@ def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor)
     assert named in err, err
     assert _ours() - before - {live_pid} == set(), "processes left running"
     print(f"\n{case}: {err}")
+
+
+def test_agents_whose_rule_source_differs_are_refused_at_the_handshake(tmp_path):
+    """Same scenario, same rule name and parameters; agent 3's rule file differs by a comment.
+    The supervisor refuses the start in one line naming the rule (exit 3), every agent stops."""
+    from protocol.fingerprint import fingerprint, halves
+    from protocol.scenario import load
+
+    ours = user_scenario(tmp_path / "a", "needs:Gain", "gain = 2.0")
+    theirs = user_scenario(tmp_path / "b", "needs:Gain", "gain = 2.0")
+    (tmp_path / "b" / "needs.py").write_text(RULES_OF_A_USER["needs.py"] + "# edited\n")
+    check = [sys.executable, "-c", "import sys; from protocol.fingerprint import fingerprint; "
+             "from protocol.scenario import load; print(fingerprint(load(sys.argv[1])))"]
+    hashes = [subprocess.run([*check, str(p)], cwd=REPO, capture_output=True, text=True,
+                             check=True).stdout.strip() for p in (ours, theirs)]
+    assert halves(hashes[0])[0] == halves(hashes[1])[0] and hashes[0] != hashes[1]
+    port, run, out = free_port(), "rulesrc1", tmp_path / "run"
+    endpoint = f"tcp/127.0.0.1:{port}"
+    before = _ours()
+    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(ours), "--external",
+                            "--run-id", run, "-l", endpoint, "--out", str(out), "--scale", "4"],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    agents = [subprocess.Popen([sys.executable, "-m", "agent", str(theirs if i == 3 else ours),
+                                "--id", str(i), "--run", run, "-e", endpoint], cwd=REPO,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+              for i in range(1, 7)]
+    try:
+        _, err = sup.communicate(timeout=LIMITS.run)
+        codes = [a.wait(timeout=LIMITS.event) for a in agents]
+    finally:
+        for p in [sup, *agents]:
+            p.kill()
+    err = err.strip()
+    assert sup.returncode == 3, err
+    assert "\n" not in err and "Traceback" not in err, err
+    assert "agent 3 runs another rule" in err and "needs:Gain" in err and hashes[1] in err, err
+    assert codes == [0] * 6  # every agent stopped by the supervisor, none left waiting
+    assert _ours() - before == set(), "processes left running"
+    print(f"\n{err}")

@@ -210,14 +210,15 @@ def test_restored_core_continues_exactly_and_coasts_open_loop(paper):
 
 
 @pytest.mark.parametrize("name", ["paper", "ring10", "unstable", "disturbed"])
-@pytest.mark.parametrize("rule", ["predictor", "predictor-zoh", "predictor-rebase"])
+@pytest.mark.parametrize("rule", ["predictor", "predictor-zoh", "predictor-rebase",
+                                  # rules of their own trigger (protocol/rules.py), planned ahead
+                                  "periodic(period=7,prediction=sampled)",
+                                  "examples.rules.dynamic:DynamicThreshold(prediction=predictor)",
+                                  "examples.rules.relative:RelativeThreshold(prediction=predictor)"])
 def test_one_piece_step_equals_advance_then_control_bit_for_bit(name, rule):
     # an agent's boundary is core.step(): its quiet step in one piece must be the very same
     # arithmetic as advance() then control(), events and arriving records included
-    import dataclasses
-
-    sc = load(SCENARIOS / f"{name}.toml")
-    sc = dataclasses.replace(sc, trigger=dataclasses.replace(sc.trigger, rule=rule))
+    sc = load(SCENARIOS / f"{name}.toml").with_rule(rule)
     model = Model(sc)
     runs = []
     for one_piece in (False, True):
@@ -246,7 +247,8 @@ def test_one_piece_step_equals_advance_then_control_bit_for_bit(name, rule):
         runs.append((np.array(xs), [c.counters.event_steps for c in cores]))
     assert sc.run.delay == 1
     (x0, ev0), (x1, ev1) = runs
-    if rule == "predictor" or name == "disturbed":  # the exact predictors have no event else
+    if rule.partition(":")[0] in ("predictor", "examples.rules.dynamic") or name == "disturbed":
+        # the exact predictors have no event else
         assert sum(map(len, ev0)) >= 20  # the event path ran
     assert ev0 == ev1
     assert np.array_equal(x0, x1)

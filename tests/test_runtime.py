@@ -109,8 +109,12 @@ def test_a_late_record_is_corrected_exactly(paper, rule, T):
     assert sum(s.late for s in _summaries(net).values()) > 0
 
 
+DYNAMIC = "examples.rules.dynamic:DynamicThreshold(prediction=predictor)"  # a memory planned ahead
+
+
 @pytest.mark.parametrize("rule,steps_late", [("predictor", 0), ("predictor", 2.5),
-                                              ("zero-input", 2.5), ("predictor-rebase", 0)])
+                                              ("zero-input", 2.5), ("predictor-rebase", 0),
+                                              (DYNAMIC, 0), (DYNAMIC, 2.5)])
 def test_boundaries_let_pass_and_caught_up_change_nothing(paper, rule, steps_late):
     # woken as agent/driver.py wakes them (next_wake, catch_up before an item): the quiet
     # boundaries are let pass, and every state, error, event and late record is the same

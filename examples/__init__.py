@@ -1,0 +1,1 @@
+"""Examples of etcnet's extension points (not shipped: run from the repository)."""
