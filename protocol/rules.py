@@ -187,6 +187,11 @@ class Rule:
     @classmethod
     def bind(cls, given: Mapping[str, Any], field: str = "trigger.params") -> "Rule":
         """An instance for the parameters ``given``; one-line :class:`ScenarioError` else."""
+        declared = cls.params if isinstance(cls.params, Mapping) else {"params": cls.params}
+        for name, p in declared.items():
+            if not isinstance(p, Param) or p.kind not in PARAM_KINDS:
+                raise ScenarioError("trigger.rule", "params: a mapping of names to Param(int, "
+                                    "float, bool or str)", f"{name} = {p!r}")
         for name in given:
             if name not in cls.params:
                 expected = (f"one of the parameters {list(cls.params)}" if cls.params
@@ -246,10 +251,6 @@ class Rule:
             raise ScenarioError("trigger.rule", f"rebase = False, or True with a prediction of "
                                 f"{list(THETA_PREDICTIONS)}", f"rebase = {self.rebase!r} with "
                                 f"prediction {self.prediction!r}")
-        for name, p in self.params.items():
-            if not isinstance(p, Param) or p.kind not in PARAM_KINDS:
-                raise ScenarioError("trigger.rule", "params: a mapping of names to Param(int, "
-                                    "float, bool or str)", f"{name} = {p!r}")
 
     def probe(self, N: int, n: int) -> None:
         """Call the rule once as the core will (agent 1, boundary 1, zero error): a rule that

@@ -113,6 +113,28 @@ def assert_gone(pids) -> None:
         assert state in ("Z", "X"), f"process {pid} is still running (state {state})"
 
 
+def odd_agent_out(ours: Path, theirs: Path, run: str, out: Path, odd: int = 3) -> tuple[int, str, list[int]]:
+    """An external supervisor of ``ours`` and six agents by hand, agent ``odd`` on ``theirs``:
+    the supervisor's exit code and stderr, and every agent's exit code (all are killed after)."""
+    from supervisor.session import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(ours), "--external",
+                            "--run-id", run, "-l", endpoint, "--out", str(out), "--scale", "4"],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    agents = [subprocess.Popen([sys.executable, "-m", "agent", str(theirs if i == odd else ours),
+                                "--id", str(i), "--run", run, "-e", endpoint], cwd=REPO,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+              for i in range(1, 7)]
+    try:
+        _, err = sup.communicate(timeout=LIMITS.run)
+        codes = [a.wait(timeout=LIMITS.event) for a in agents]
+    finally:
+        for p in [sup, *agents]:
+            p.kill()
+    return sup.returncode, err, codes
+
+
 def assert_equal_to_reference(s: dict) -> None:
     """A complete run: equal to the reference where no record was late, in consensus anyway.
 

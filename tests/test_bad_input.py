@@ -12,7 +12,7 @@ import zenoh
 from protocol import keys
 from supervisor.session import free_port, make_config
 from transport.liveliness import live_tokens
-from tests.conftest import LIMITS, REPO, SCENARIOS, wait_for
+from tests.conftest import LIMITS, REPO, SCENARIOS, odd_agent_out, wait_for
 
 PAPER = str(SCENARIOS / "paper.toml")
 LIVE_RUN = "live-run-1"
@@ -153,8 +153,7 @@ def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor)
 def test_agents_whose_rule_source_differs_are_refused_at_the_handshake(tmp_path):
     """Same scenario, same rule name and parameters; agent 3's rule file differs by a comment.
     The supervisor refuses the start in one line naming the rule (exit 3), every agent stops."""
-    from protocol.fingerprint import fingerprint, halves
-    from protocol.scenario import load
+    from protocol.fingerprint import halves
 
     ours = user_scenario(tmp_path / "a", "needs:Gain", "gain = 2.0")
     theirs = user_scenario(tmp_path / "b", "needs:Gain", "gain = 2.0")
@@ -164,24 +163,10 @@ def test_agents_whose_rule_source_differs_are_refused_at_the_handshake(tmp_path)
     hashes = [subprocess.run([*check, str(p)], cwd=REPO, capture_output=True, text=True,
                              check=True).stdout.strip() for p in (ours, theirs)]
     assert halves(hashes[0])[0] == halves(hashes[1])[0] and hashes[0] != hashes[1]
-    port, run, out = free_port(), "rulesrc1", tmp_path / "run"
-    endpoint = f"tcp/127.0.0.1:{port}"
     before = _ours()
-    sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(ours), "--external",
-                            "--run-id", run, "-l", endpoint, "--out", str(out), "--scale", "4"],
-                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    agents = [subprocess.Popen([sys.executable, "-m", "agent", str(theirs if i == 3 else ours),
-                                "--id", str(i), "--run", run, "-e", endpoint], cwd=REPO,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-              for i in range(1, 7)]
-    try:
-        _, err = sup.communicate(timeout=LIMITS.run)
-        codes = [a.wait(timeout=LIMITS.event) for a in agents]
-    finally:
-        for p in [sup, *agents]:
-            p.kill()
+    code, err, codes = odd_agent_out(ours, theirs, "rulesrc1", tmp_path / "run")
     err = err.strip()
-    assert sup.returncode == 3, err
+    assert code == 3, err
     assert "\n" not in err and "Traceback" not in err, err
     assert "agent 3 runs another rule" in err and "needs:Gain" in err and hashes[1] in err, err
     assert codes == [0] * 6  # every agent stopped by the supervisor, none left waiting

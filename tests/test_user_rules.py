@@ -101,6 +101,25 @@ def test_rule_specs_read_back_and_keep_the_file_parameters():
         sc.with_rule(f"{sc.trigger.rule}(lam=-1)")
 
 
+class _Plain(Rule):
+    pass
+
+
+@pytest.mark.parametrize("attrs,named", [
+    ({"prediction": "magic"}, "prediction is one of"),
+    ({"error": "both"}, "error is one of"),
+    ({"rebase": True, "prediction": "zero-input"}, "rebase = False, or True with a prediction"),
+    ({"params": {"k": 3}}, "params: a mapping of names to Param"),
+    ({"fires": lambda self, b, m: True}, "fires() -> (bool, memory)"),
+    ({"start": lambda self, agent, N: 1 / 0}, "ZeroDivisionError"),
+])
+def test_a_rule_that_breaks_the_contract_is_refused_in_one_line_at_load(attrs, named):
+    broken = type("Broken", (_Plain,), attrs)
+    with pytest.raises(ScenarioError, match="^trigger.rule: expected ") as exc:
+        load(SCENARIOS / "paper.toml").with_rule(broken)
+    assert named in str(exc.value) and "\n" not in str(exc.value)
+
+
 def test_a_notebook_rule_class_runs_in_the_reference():
     class EveryThird(Rule):  # defined here, not importable by name elsewhere
         prediction = "sampled"

@@ -35,7 +35,8 @@ class RelativeThreshold(Rule):
     }
 
     def fires(self, b: Boundary, memory: None) -> tuple[bool, None]:
-        z = b.xhat * sum(a for _, a, _ in b.neighbours)
-        for _, a, xj in b.neighbours:
+        neighbours = b.neighbours  # made at each reading: read it once
+        z = b.xhat * sum(a for _, a, _ in neighbours)
+        for _, a, xj in neighbours:
             z -= a * xj
         return b.error >= b.threshold + self.sigma * float(np.linalg.norm(z)), memory
