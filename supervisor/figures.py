@@ -134,11 +134,23 @@ class ParetoPanel:
     marks: Sequence[float] = ()
 
 
+# errors past this multiple of the noise floor are runs that diverged (a period too long):
+# shown as a count, off the axis, which would otherwise span twenty decades
+DIVERGED = 20.0
+
+
 def pareto(panels: Sequence[ParetoPanel], path: Path, title: str) -> Path:
     """Events against error (log-log): grid points as dots, each rule's envelope as a line,
     the noise floor as a black and the matched error levels as dotted vertical lines."""
     fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
     for ax, panel in zip(axes[0], panels):
+        errors = [e for dots, _ in panel.curves.values() for e, _ in dots]
+        off = sum(e > DIVERGED * panel.floor for e in errors)
+        if off:
+            shown = [e for e in errors if e <= DIVERGED * panel.floor] + [panel.floor]
+            ax.set_xlim(min(shown) / 1.2, max(shown) * 1.2)
+            ax.text(0.98, 0.02, f"{off} points past {DIVERGED:g}x the floor (diverged) off the axis",
+                    transform=ax.transAxes, ha="right", va="bottom", fontsize=7)
         for rule, (dots, env) in panel.curves.items():
             line, = ax.plot([e for e, _ in env], [n for _, n in env], "-", lw=1.5, label=rule)
             ax.plot([e for e, _ in dots], [n for _, n in dots], "o", ms=3, alpha=0.6,
