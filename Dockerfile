@@ -16,6 +16,7 @@ COPY protocol ./protocol
 COPY transport ./transport
 COPY agent ./agent
 COPY supervisor ./supervisor
+COPY etcnet ./etcnet
 COPY scenarios ./scenarios
 # a non-root user; /runs and /checkpoints are its own, so named volumes mounted there are too
 RUN useradd --create-home --uid 10001 etcnet && mkdir /runs /checkpoints \
