@@ -18,7 +18,6 @@ import numpy as np
 from protocol.core import Record
 from devkit.graphs import random_scenario_text
 from protocol.wire.messages import Event, encode
-from protocol.model import PREDICTOR_RULES
 from protocol.reference import simulate
 from protocol.scenario import Scenario, from_mapping
 
@@ -78,6 +77,6 @@ def _simulated(N: int, T: float, seed: int, c1: float) -> Loaded:
 def record_size(sc: Scenario) -> int:
     """The encoded size of one record of ``sc`` (x and theta of its shapes, random reals)."""
     rng = np.random.default_rng(0)
-    theta = (sc.N - 1) * sc.n if sc.trigger.rule in PREDICTOR_RULES else 0
+    theta = (sc.N - 1) * sc.n if sc.trigger.instance.carries_theta else 0
     rec = Record(1, 1, 1, rng.standard_normal(sc.n), rng.standard_normal(theta))
     return len(encode(Event.of("99601e23", rec)))  # a run id of the usual length

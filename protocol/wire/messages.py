@@ -29,7 +29,7 @@ from protocol.wire.bodies import CONTROL_BODIES, HASH, STATUS_BODIES, data_of, p
 from protocol.core import Record
 from protocol.errors import RejectError
 from protocol.handshake import HandshakeMsg
-from protocol.scenario import INITS, RULES
+from protocol.scenario import INITS
 
 # 2: ids claimed at the join (Claim, Grant); an agent declares nothing of its id before
 VERSION = 2
@@ -245,8 +245,11 @@ _POSITIVE = fl.integer(1)
 _REFUSED = fl.text(choices=("", *REFUSALS))
 # a scenario file's text: a thousand agents' Laplacian is a few MB of TOML
 SCENARIO_TEXT_MAX = 2**24
+# the rule as --rule takes it (a user's own too): NAME or module:Name, either with (key=value,...);
+# what it names is checked where the listener loads it
+RULE_SPEC = r"[A-Za-z_][\w.:-]*(\(.*\))?"
 SCENARIO_FIELDS = {"name": fl.text(), "text": fl.text(max_len=SCENARIO_TEXT_MAX),
-                   "rule": fl.text(choices=RULES), "init": fl.text(choices=INITS), "hash": HASH,
+                   "rule": fl.text(pattern=RULE_SPEC), "init": fl.text(choices=INITS), "hash": HASH,
                    "t0": fl.optional(fl.instant()), "scale": fl.real(positive=True)}
 
 

@@ -5,12 +5,18 @@ from __future__ import annotations
 import argparse
 
 
+RULE_HELP = ("the trigger rule (default: the scenario's): a built-in (predictor, zero-input, "
+             "periodic, predictor-zoh, predictor-rebase), module:Name or an installed rule, "
+             "either with (key=value,...): docs/rules.md")
+
+
 def add_scenario_choices(p: argparse.ArgumentParser) -> None:
     """``--rule`` and ``--init``, overriding the scenario file's ``[trigger] rule`` and
     ``[predictor] init``."""
-    from protocol.scenario import INITS, RULES
+    from protocol.scenario import INITS
+    from transport.flags import rule_spec
 
-    p.add_argument("--rule", choices=RULES, help="the trigger rule (default: the scenario's)")
+    p.add_argument("--rule", type=rule_spec, metavar="RULE", help=RULE_HELP)
     p.add_argument("--init", choices=INITS, help="the predictor's initialisation "
                    "(default: the scenario's)")
 

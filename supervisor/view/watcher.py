@@ -28,7 +28,6 @@ from protocol.fingerprint import difference, fingerprint_parts
 from protocol.wire import keys
 from protocol.wire.bodies import Start, data_of
 from protocol.wire.messages import Control, Expect, Inbox, RunScenario, Status, decode
-from protocol.model import PREDICTOR_RULES
 from protocol.scenario import Scenario, from_text, load
 from transport.settings import client_credentials, tls
 from supervisor.view.dashboard import Dashboard, View
@@ -165,7 +164,7 @@ def watch(expected: Expected, run_id: str, flags: ZenohFlags, credentials: Path 
             if foxglove is not None:
                 w.live = LiveServer(w.view, foxglove)
                 print(f"foxglove: serving ws://127.0.0.1:{w.live.port}", flush=True)
-            print(f"watching run {run_id} ({sc.name}, {sc.trigger.rule}, N = {sc.N}, T = "
+            print(f"watching run {run_id} ({sc.name}, {sc.trigger.spec}, N = {sc.N}, T = "
                   f"{sc.run.T:g} s) via {', '.join(flags.connect)}", flush=True)
             _loop(w, end)
         except KeyboardInterrupt:
@@ -215,7 +214,9 @@ def _served(session: Any, run_id: str, end: float | None) -> RunScenario:
 
 def _scenario_of(info: RunScenario, expected: Expected) -> Scenario:
     """The served scenario, checked against its hash and against what the user said."""
-    served = from_text(info.text, info.name).with_rule(info.rule).replace(init=info.init)
+    # a user rule's module: beside the --scenario said, else in the current directory or PYTHONPATH
+    folder = str(Path(expected.scenario).resolve().parent) if expected.scenario else None
+    served = from_text(info.text, info.name, folder=folder).with_rule(info.rule).replace(init=info.init)
     whole, parts = fingerprint_parts(served)
     if whole != info.hash:
         raise ValueError(f"RUN_ID {info.run}: its supervisor served a scenario whose hash {whole} "
@@ -232,7 +233,7 @@ def _watcher(sc: Scenario, info: RunScenario, run_id: str, q: "queue.SimpleQueue
     """The watcher of the served scenario; its wall time from the run's t0 if it has started."""
     view = View(sc.N, sc.run.h, sc.run.T, clock=time.time)
     view.wall0 = info.t0
-    theta = (sc.N - 1) * sc.n if sc.trigger.rule in PREDICTOR_RULES else 0
+    theta = (sc.N - 1) * sc.n if sc.trigger.instance.carries_theta else 0
     return Watcher(view, run_id, sc.n, theta, sc.run.steps, q)
 
 

@@ -13,7 +13,7 @@ import zenoh
 from protocol.wire import keys
 from transport.config import free_port, make_config
 from transport.liveliness import live_tokens
-from tests.lib.runs import LIMITS, REPO, SCENARIOS, jsonl_has, wait_for
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, jsonl_has, odd_agent_out, wait_for
 
 PAPER = str(SCENARIOS / "paper.toml")
 LIVE_RUN = "live-run-1"
@@ -62,6 +62,54 @@ def _scenario_cases(tmp: Path) -> list[tuple[str, list[str], str | tuple[str, ..
     ]
 
 
+RULES_OF_A_USER = {
+    "needs.py": "from protocol.rules import Param, Rule\n\n\nclass Gain(Rule):\n"
+                "    params = {'gain': Param(float, above=0.0)}\n",
+    "broken.py": "raise RuntimeError('this module does not import')\n",
+    "magic.py": "from protocol.rules import Rule\n\n\nclass Magic(Rule):\n    prediction = 'magic'\n",
+    "floaty.py": "from protocol.rules import Rule\n\n\nclass Floaty(Rule):\n"
+                 "    def fires(self, b, memory):\n        return b.error - b.threshold\n",
+}
+
+
+def user_scenario(folder: Path, rule: str, params: str = "") -> Path:
+    """The paper's example under ``rule``, with the rule modules above beside it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for file, text in RULES_OF_A_USER.items():
+        (folder / file).write_text(text)
+    text = Path(PAPER).read_text().replace('rule = "predictor"', f'rule = "{rule}"')
+    path = folder / f"{rule.partition(':')[0]}.toml"
+    path.write_text(text.replace("[predictor]", f"[trigger.params]\n{params}\n\n[predictor]"))
+    return path
+
+
+def _rule_cases(tmp: Path, run: list[str]) -> list[tuple[str, list[str], str]]:
+    """A rule of one's own (docs/rules.md): found, its parameters and its contract checked."""
+    user = tmp / "user"
+
+    def own(rule: str, params: str = "") -> list[str]:
+        return ["run", str(user_scenario(user, rule, params)), "--out", str(tmp / "o-rule")]
+    return [
+        ("rule not importable", [*run, "--rule", "nosuch.module:Rule"], "nosuch.module"),
+        ("rule module raises", own("broken:Rule"), "RuntimeError: this module does not import"),
+        ("rule class missing", [*run, "--rule", "examples.rules.dynamic:Nope"], "'Nope'"),
+        ("rule name unknown", [*run, "--rule", "no-such-rule"], "etcnet.rules"),
+        ("rule spec garbled", [*run, "--rule", "periodic(period=2"], "--rule"),
+        ("rule parameter missing", own("needs:Gain"), "trigger.params.gain"),
+        ("rule parameter ill-typed", own("periodic", 'period = "12"'), "trigger.params.period"),
+        ("rule parameter ill-typed on the command line", [*run, "--rule", "periodic(period=1.5)"],
+         "trigger.params.period"),
+        ("rule parameter unknown", [*run, "--rule", "periodic(speed=2)"], "trigger.params.speed"),
+        ("rule prediction unknown", own("magic:Magic"), "prediction"),
+        ("rule fires out of shape", own("floaty:Floaty"), "fires()"),
+        ("sweep rule ill-typed", ["sweep", PAPER, "--rules", "zero-input,periodic(period=0)",
+                                  "--out", str(tmp / "o-sweep")], "--rules"),
+        ("sweep periods zero", ["sweep", PAPER, "--periods", "0,4", "--out", str(tmp / "o-sweep")],
+         "--periods"),
+        ("simulate rule not importable", ["simulate", PAPER, "--rule", "nosuch:Rule"], "nosuch"),
+    ]
+
+
 def _cases(tmp: Path, live_port: int, full_port: int = 0
            ) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
     """(case, argv after 'etcnet', what the line must name: a string or all of a tuple)."""
@@ -74,7 +122,7 @@ def _cases(tmp: Path, live_port: int, full_port: int = 0
     held.mkdir(exist_ok=True)
     for name in ("trajectories.csv", "errors.csv", "events.csv", "summary.json"):
         (held / name).write_text("x")
-    return [*_scenario_cases(tmp),
+    return [*_scenario_cases(tmp), *_rule_cases(tmp, run),
         ("simulate --out a folder that holds files", ["simulate", PAPER, "--out", str(held)],
          ("--out", "--overwrite")),
         ("compare a simulate --out folder", ["compare", str(held), str(held)],
@@ -208,3 +256,30 @@ def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor,
     assert all(n in err for n in ((named,) if isinstance(named, str) else named)), err
     assert _ours() - before - {live_pid} == set(), "processes left running"
     print(f"\n{case}: {err}")
+
+
+def test_agents_whose_rule_source_differs_are_refused_at_the_handshake(tmp_path):
+    """Same scenario, same rule name and parameters; agent 3's rule file differs by a comment.
+    The supervisor refuses the start in one line naming the rule and its source (exit 3),
+    every agent stops."""
+    ours = user_scenario(tmp_path / "a", "needs:Gain", "gain = 2.0")
+    theirs = user_scenario(tmp_path / "b", "needs:Gain", "gain = 2.0")
+    (tmp_path / "b" / "needs.py").write_text(RULES_OF_A_USER["needs.py"] + "# edited\n")
+    check = [sys.executable, "-c", "import sys; from protocol.fingerprint import fingerprint_parts; "
+             "from protocol.scenario import load; h, p = fingerprint_parts(load(sys.argv[1])); "
+             "print(h, p['rule_source'], sum(p[k] != v for k, v in fingerprint_parts("
+             "load(sys.argv[2]))[1].items()))"]
+    said = [subprocess.run([*check, str(p), str(q)], cwd=REPO, capture_output=True, text=True,
+                           check=True).stdout.split() for p, q in ((ours, theirs), (theirs, ours))]
+    (h_ours, src_ours, differ), (h_theirs, src_theirs, _) = said
+    assert differ == "1" and h_ours != h_theirs  # the source part alone
+    before = _ours()
+    code, err, codes = odd_agent_out(ours, [str(theirs)], "rulesrc1", tmp_path / "run")
+    err = err.strip()
+    assert code == 3, err
+    assert "\n" not in err and "Traceback" not in err, err
+    assert f"its rule source {src_theirs} (not {src_ours}) of needs:Gain" in err, err
+    assert h_theirs in err and h_ours in err, err
+    assert codes == [0] * 6  # every agent stopped by the supervisor, none left waiting
+    assert _ours() - before == set(), "processes left running"
+    print(f"\n{err}")

@@ -9,7 +9,9 @@ import pytest
 from protocol.scenario import REQUIRED, SCHEMA, TOP_LEVEL, RunSpec, TriggerSpec
 from tests.lib.runs import REPO
 
-DEFAULTS = {("trigger", f.name): f.default for f in dataclasses.fields(TriggerSpec)}
+# the scalar defaults ([trigger.params] is the rule's own table: its default said in words)
+DEFAULTS = {("trigger", f.name): f.default for f in dataclasses.fields(TriggerSpec)
+            if isinstance(f.default, (str, float))}
 DEFAULTS |= {("run", f.name): f.default for f in dataclasses.fields(RunSpec)}
 DEFAULTS[("predictor", "init")] = "relay"
 

@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     with progress_bar(sc.run.steps, f"simulate {sc.name} (N = {sc.N})",
                       show=sc.N * sc.run.steps >= LONG_SIMULATION) as advance:
         summary, trace = simulate(sc, progress=advance)
-    summary = {"scenario": sc.name, "rule": sc.trigger.rule, "init": sc.init, **summary}
+    summary = {"scenario": sc.name, "rule": sc.trigger.spec, "init": sc.init, **summary}
     if args.out:
         out = Path(args.out)
         write_trace(trace, out)
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"{sc.name} [{sc.trigger.rule}, init {sc.init}]: events {summary['events']} "
+        print(f"{sc.name} [{sc.trigger.spec}, init {sc.init}]: events {summary['events']} "
               f"(total {summary['events_total']}), final consensus error "
               f"{summary['consensus_error_final']:.3e}")
     return 0

@@ -8,9 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from supervisor.analysis import pareto
-from supervisor.analysis.sweeps import (DEFAULT_C0, DEFAULT_LEVELS, DEFAULT_RULES, Sweep, SweepError,
-                                        execute, write_outputs)
+from supervisor.analysis.sweeps import (DEFAULT_C0, DEFAULT_LEVELS, DEFAULT_PERIODS, DEFAULT_RULES,
+                                        Sweep, SweepError, execute, write_outputs)
 from supervisor.analysis import sweeps
 
 DESCRIPTION = sweeps.__doc__
@@ -42,21 +41,50 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     return tuple(seeds)
 
 
-def parse_rules(text: str) -> tuple[str, ...]:
-    rules = tuple(r.strip() for r in text.split(",") if r.strip())
-    from protocol.scenario import RULES
+def parse_rules(text: str, scenario) -> tuple[str, ...]:
+    """Comma-separated rules as ``--rule`` takes them (a comma inside ``(...)`` is a rule's),
+    each found and its parameters checked on ``scenario``."""
+    from protocol.errors import ScenarioError
 
-    bad = [r for r in rules if r not in RULES]
-    if not rules or bad:
-        raise SweepError(f"--rules: expected comma-separated rules of {list(RULES)}, found {text!r}")
-    return rules
+    rules, depth, item = [], 0, ""
+    for ch in text + ",":
+        depth += (ch == "(") - (ch == ")")
+        if ch == "," and depth == 0:
+            rules += [item.strip()] if item.strip() else []
+            item = ""
+        else:
+            item += ch
+    if not rules:
+        raise SweepError(f"--rules: expected comma-separated rules, found {text!r}")
+    for rule in rules:
+        try:
+            scenario.with_rule(rule)
+        except ScenarioError as exc:
+            raise SweepError(f"--rules: {rule}: {exc}") from None
+    return tuple(rules)
+
+
+def parse_periods(text: str) -> tuple[int, ...]:
+    """``"1,2,4,8"``: the periodic family's periods, distinct integers >= 1."""
+    try:
+        periods = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        periods = ()
+    if not periods or min(periods) < 1 or len(set(periods)) != len(periods):
+        raise SweepError(f"--periods: expected distinct comma-separated steps >= 1, found {text!r}")
+    return periods
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The flags of ``etcnet sweep``."""
     p.add_argument("scenario")
     p.add_argument("--rules", default=",".join(DEFAULT_RULES),
-                   help="comma-separated rules (periodic is always run, for the noise floor)")
+                   help="comma-separated rules as --rule takes them, a user's own included "
+                   "(periodic every step is always run, for the noise floor; a periodic rule "
+                   "listed is swept over --periods)")
+    p.add_argument("--periods", default=",".join(map(str, DEFAULT_PERIODS)), metavar="P,P,...",
+                   help="steps between two events of one agent, for the periodic rules of --rules "
+                   "(the tuned time-triggered baseline; default %(default)s)")
     p.add_argument("--c0", default=",".join(map(str, DEFAULT_C0)), metavar="C0,C0,...",
                    help="threshold floors to sweep, comma-separated (default %(default)s)")
     p.add_argument("--c1", metavar="C1,C1,...",
@@ -94,18 +122,19 @@ def sweep_from_args(args: argparse.Namespace) -> Sweep:
     if len(window) != 2 or not 0 <= window[0] < window[1] <= T + 1e-9:
         raise SweepError(f"--window: expected 'a,b' with 0 <= a < b <= T = {T:g}, found {args.window!r}")
     tr = sc.trigger
-    return Sweep(sc, parse_rules(args.rules), parse_floats(args.c0, "--c0"),
+    return Sweep(sc, parse_rules(args.rules, sc), parse_floats(args.c0, "--c0"),
                  parse_floats(args.c1, "--c1", True) if args.c1 else (tr.c1,),
                  parse_floats(args.alpha, "--alpha", True) if args.alpha else (tr.alpha,),
-                 parse_seeds(args.seeds), (float(window[0]), float(window[1])))
+                 parse_seeds(args.seeds), (float(window[0]), float(window[1])),
+                 parse_periods(args.periods))
 
 
 def run(args: argparse.Namespace) -> int:
     sweep = sweep_from_args(args)
     levels = parse_floats(args.levels, "--levels", True)
-    if args.baseline not in sweep.rules or args.baseline == pareto.FLOOR_RULE:
-        raise SweepError(f"--baseline: expected one of --rules {list(sweep.rules)} other than "
-                         f"periodic, found {args.baseline!r}")
+    if args.baseline not in sweep.rules:
+        raise SweepError(f"--baseline: expected one of --rules {list(sweep.rules)}, found "
+                         f"{args.baseline!r}")
     if args.jobs is not None and args.jobs < 1:
         raise SweepError(f"--jobs: expected a number of processes >= 1, found {args.jobs}")
     out = Path(args.out) if args.out else Path("runs") / (
