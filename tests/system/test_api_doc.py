@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from tests.conftest import LIMITS, REPO
+from tests.lib.runs import LIMITS, REPO
 
 pytestmark = pytest.mark.slow  # its last block is a network run of six agents
 PAGE = REPO / "docs" / "api.md"

@@ -1,5 +1,6 @@
-"""Rules of one's own (protocol/rules.py, docs/rules.md): the contract, loading by name, the
-fingerprint, and the two example rules in the reference, the sweep and a network over Zenoh."""
+"""Rules of one's own in other processes (docs/rules.md): found beside the scenario with its
+source in the fingerprint, an installed entry point, the sweep, and the two example rules as
+6-agent networks over Zenoh equal to the reference, and compared."""
 
 import csv
 import json
@@ -7,59 +8,15 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
-from protocol.errors import ScenarioError
-from protocol.fingerprint import fingerprint, halves
 from protocol.reference import simulate
-from protocol.rules import BUILTIN, Rule, split_spec
 from protocol.scenario import load
-from tests.conftest import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, etcnet
+from tests.lib.runs import LIMITS, REPO, SCENARIOS, assert_equal_to_reference, etcnet
 
 DYNAMIC = "examples.rules.dynamic:DynamicThreshold"
 RELATIVE = "examples.rules.relative:RelativeThreshold"
 EXAMPLE = REPO / "examples" / "rules" / "dynamic.toml"
-
-
-def test_the_built_in_rules_are_rule_objects_with_their_models():
-    want = {"predictor": ("predictor", "state", False), "zero-input": ("zero-input", "state", False),
-            "periodic": ("zero-input", "state", False), "predictor-zoh": ("sampled", "state", False),
-            "predictor-rebase": ("sampled", "input", True)}
-    paper = load(SCENARIOS / "paper.toml")
-    for name, (prediction, error, rebase) in want.items():
-        rule = paper.with_rule(name).trigger.instance
-        assert isinstance(rule, BUILTIN[name]) and isinstance(rule, Rule)
-        assert (rule.prediction, rule.error, rule.rebase) == (prediction, error, rebase)
-
-
-@pytest.mark.parametrize("user,builtin", [
-    (f"{RELATIVE}(sigma=0)", "predictor-zoh"),  # no relative part: the static rule, planned ahead
-    (f"{RELATIVE}(sigma=0,prediction=zero-input)", "zero-input"),
-    (f"{DYNAMIC}(theta=1e12)", "zero-input"),  # no margin spent: the static rule, step by step
-])
-@pytest.mark.parametrize("name", ["paper", "disturbed"])
-def test_a_user_rule_that_reduces_to_a_built_in_gives_its_results_bit_for_bit(name, user, builtin):
-    sc = load(SCENARIOS / f"{name}.toml")
-    (s1, t1), (s2, t2) = simulate(sc.with_rule(user)), simulate(sc.with_rule(builtin))
-    assert s1["events"] == s2["events"] and np.array_equal(t1.x, t2.x)
-
-
-def test_the_example_rules_change_what_they_say_they_change():
-    sc = load(SCENARIOS / "disturbed.toml")
-    events = {r: simulate(sc.with_rule(r))[0]["events_total"]
-              for r in ("zero-input", "predictor-zoh", DYNAMIC, RELATIVE)}
-    assert events[DYNAMIC] < events["zero-input"]  # the saved margin spent: later events
-    assert events[RELATIVE] < events["predictor-zoh"]  # a wider threshold away from consensus
-
-
-def test_periodic_takes_a_period_with_a_phase_per_agent():
-    sc = load(SCENARIOS / "paper.toml").replace(run={"T": 1.0})
-    summary, trace = simulate(sc.with_rule("periodic(period=4)"))
-    phases = [(i * 4) // 6 for i in range(6)]
-    for i, steps in enumerate(trace.event_steps):
-        assert steps == [s for s in range(1, 101) if s % 4 == phases[i]]
-    assert simulate(sc.with_rule("periodic"))[0]["events"] == [100] * 6  # every step, as before
 
 
 def test_a_rule_beside_the_scenario_file_is_found_and_its_source_is_in_the_fingerprint(tmp_path):
@@ -71,64 +28,16 @@ def test_a_rule_beside_the_scenario_file_is_found_and_its_source_is_in_the_finge
         text = (EXAMPLE.read_text().replace('rule = "dynamic:DynamicThreshold"', 'rule = "mine:Mine"')
                 .replace("lam = 1.0\ntheta = 1.0\n", ""))
         (tmp_path / folder / "s.toml").write_text(text)
-    code = ("import sys; from protocol.fingerprint import fingerprint; from protocol.scenario "
-            "import load; sc = load(sys.argv[1]); print(type(sc.trigger.instance).__name__, "
-            "fingerprint(sc))")
+    code = ("import sys, json; from protocol.fingerprint import fingerprint_parts; from protocol."
+            "scenario import load; sc = load(sys.argv[1]); print(type(sc.trigger.instance).__name__, "
+            "json.dumps(fingerprint_parts(sc)[1]))")
     out = [subprocess.run([sys.executable, "-c", code, str(tmp_path / f / "s.toml")], cwd=REPO,
-                          capture_output=True, text=True, check=True).stdout.split()
+                          capture_output=True, text=True, check=True).stdout.split(" ", 1)
            for f in ("a", "b")]
     assert out[0][0] == out[1][0] == "Mine"
-    (ha, ra), (hb, rb) = halves(out[0][1]), halves(out[1][1])
-    assert ha == hb and ra != rb  # the same scenario, another rule source
-
-
-def test_the_fingerprint_tells_rule_parameters_apart_but_not_defaults():
-    paper = load(SCENARIOS / "paper.toml")
-    base = fingerprint(paper.with_rule("periodic"))
-    assert fingerprint(paper.with_rule("periodic(period=1)")) == base
-    other = fingerprint(paper.with_rule("periodic(period=3)"))
-    assert halves(other)[0] == halves(base)[0] and other != base
-
-
-def test_rule_specs_read_back_and_keep_the_file_parameters():
-    assert split_spec("periodic(period=12, prediction=sampled)") == \
-        ("periodic", {"period": 12, "prediction": "sampled"})
-    sc = load(EXAMPLE)
-    assert sc.trigger.instance.lam == 1.0 and sc.with_rule(sc.trigger.rule).trigger == sc.trigger
-    again = sc.with_rule(sc.trigger.spec)
-    assert again.trigger == sc.trigger and fingerprint(again) == fingerprint(sc)
-    with pytest.raises(ScenarioError, match="trigger.params.lam: expected a finite number > 0"):
-        sc.with_rule(f"{sc.trigger.rule}(lam=-1)")
-
-
-class _Plain(Rule):
-    pass
-
-
-@pytest.mark.parametrize("attrs,named", [
-    ({"prediction": "magic"}, "prediction is one of"),
-    ({"error": "both"}, "error is one of"),
-    ({"rebase": True, "prediction": "zero-input"}, "rebase = False, or True with a prediction"),
-    ({"params": {"k": 3}}, "params: a mapping of names to Param"),
-    ({"fires": lambda self, b, m: True}, "fires() -> (bool, memory)"),
-    ({"start": lambda self, agent, N: 1 / 0}, "ZeroDivisionError"),
-])
-def test_a_rule_that_breaks_the_contract_is_refused_in_one_line_at_load(attrs, named):
-    broken = type("Broken", (_Plain,), attrs)
-    with pytest.raises(ScenarioError, match="^trigger.rule: expected ") as exc:
-        load(SCENARIOS / "paper.toml").with_rule(broken)
-    assert named in str(exc.value) and "\n" not in str(exc.value)
-
-
-def test_a_notebook_rule_class_runs_in_the_reference():
-    class EveryThird(Rule):  # defined here, not importable by name elsewhere
-        prediction = "sampled"
-
-        def fires(self, b, memory):
-            return b.step % 3 == 0, memory
-
-    sc = load(SCENARIOS / "paper.toml").replace(run={"T": 0.3}).with_rule(EveryThird)
-    assert simulate(sc)[0]["events"] == [10] * 6
+    a, b = json.loads(out[0][1]), json.loads(out[1][1])
+    assert {k for k in a if a[k] != b[k]} == {"rule_source"}  # the same scenario, another source
+    assert a["rule"] == "mine:Mine"
 
 
 def test_an_installed_rule_is_found_by_its_entry_point_name(tmp_path):
