@@ -13,14 +13,19 @@ import pytest
 from tests.lib.runs import REPO
 
 PACKAGES = ("protocol", "transport", "agent", "supervisor", "devkit")
-# what protocol/ must never use: the network, the command line, the scheduler
+# on top: import etcnet (the API, over protocol/ and supervisor/) and the example rules (user
+# code written against protocol/rules.py); nothing of the project imports either
+ON_TOP = ("etcnet", "examples")
+# what protocol/ must never use: the network, the command line, the scheduler. Files it may
+# read: the scenario file (protocol/scenario.py) and what it names, a rule's module, imported
+# and hashed (protocol/ruleload.py): the run's own input, the same on every host
 IMPURE = ("zenoh", "argparse", "sched", "socket", "subprocess")
 
 
 def modules() -> dict[str, Path]:
     """Every module of the project's packages (and bench/, tests/lib/), by dotted name."""
     found = {}
-    for top in (*PACKAGES, "bench", "tests/lib"):
+    for top in (*PACKAGES, *ON_TOP, "bench", "tests/lib"):
         for path in sorted((REPO / top).rglob("*.py")):
             rel = path.relative_to(REPO).with_suffix("")
             parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
@@ -120,6 +125,22 @@ def test_layers_import_only_downwards(a, b):
     assert wrong == []
 
 
+@pytest.mark.parametrize("top", ON_TOP)
+def test_nothing_of_the_project_imports_the_api_or_the_examples(top):
+    g = graph()
+    wrong = sorted(f"{m} -> {t}" for m, ts in g.items() if m.split(".")[0] != top
+                   for t in ts if t.split(".")[0] == top)
+    assert wrong == []
+
+
+def test_the_api_and_the_examples_stand_on_protocol_and_supervisor_only():
+    g = graph()
+    allowed = {"etcnet": ("etcnet", "protocol", "supervisor"), "examples": ("examples", "protocol")}
+    wrong = sorted(f"{m} -> {t}" for m, ts in g.items() if m.split(".")[0] in allowed
+                   for t in ts if t.split(".")[0] not in allowed[m.split(".")[0]])
+    assert wrong == []
+
+
 def test_shipped_packages_and_benches_never_import_the_tests():
     g = graph()
     wrong = sorted(f"{m} -> {t}" for m, ts in g.items() if not m.startswith("tests.")
@@ -131,7 +152,7 @@ def test_no_two_modules_share_a_name():
     by_name: dict[str, list[str]] = defaultdict(list)
     for mod in modules():
         leaf = mod.rpartition(".")[2]
-        if leaf not in PACKAGES + ("__main__", "bench", "lib") and not (REPO / mod.replace(".", "/")).is_dir():
+        if leaf not in PACKAGES + ON_TOP + ("__main__", "bench", "lib") and not (REPO / mod.replace(".", "/")).is_dir():
             by_name[leaf].append(mod)
     assert {k: v for k, v in by_name.items() if len(v) > 1} == {}
 
