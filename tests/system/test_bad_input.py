@@ -1,6 +1,7 @@
 """Every bad option and OS error a new user can make: one line naming it, exit 2, no traceback,
 nothing left running (one case per item)."""
 
+import json
 import os
 import subprocess
 import sys
@@ -265,14 +266,15 @@ def test_agents_whose_rule_source_differs_are_refused_at_the_handshake(tmp_path)
     ours = user_scenario(tmp_path / "a", "needs:Gain", "gain = 2.0")
     theirs = user_scenario(tmp_path / "b", "needs:Gain", "gain = 2.0")
     (tmp_path / "b" / "needs.py").write_text(RULES_OF_A_USER["needs.py"] + "# edited\n")
-    check = [sys.executable, "-c", "import sys; from protocol.fingerprint import fingerprint_parts; "
-             "from protocol.scenario import load; h, p = fingerprint_parts(load(sys.argv[1])); "
-             "print(h, p['rule_source'], sum(p[k] != v for k, v in fingerprint_parts("
-             "load(sys.argv[2]))[1].items()))"]
-    said = [subprocess.run([*check, str(p), str(q)], cwd=REPO, capture_output=True, text=True,
-                           check=True).stdout.split() for p, q in ((ours, theirs), (theirs, ours))]
-    (h_ours, src_ours, differ), (h_theirs, src_theirs, _) = said
-    assert differ == "1" and h_ours != h_theirs  # the source part alone
+    # one process each: a module is imported once per process, under its name
+    check = [sys.executable, "-c", "import sys, json; from protocol.fingerprint import "
+             "fingerprint_parts; from protocol.scenario import load; "
+             "print(json.dumps(fingerprint_parts(load(sys.argv[1]))))"]
+    (h_ours, p_ours), (h_theirs, p_theirs) = [json.loads(subprocess.run(
+        [*check, str(p)], cwd=REPO, capture_output=True, text=True, check=True).stdout)
+        for p in (ours, theirs)]
+    assert h_ours != h_theirs and {k for k in p_ours if p_ours[k] != p_theirs[k]} == {"rule_source"}
+    src_ours, src_theirs = p_ours["rule_source"], p_theirs["rule_source"]
     before = _ours()
     code, err, codes = odd_agent_out(ours, [str(theirs)], "rulesrc1", tmp_path / "run")
     err = err.strip()

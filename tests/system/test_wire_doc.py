@@ -4,6 +4,7 @@ every message of a live network run and its counts equal the run's summary.json.
 import json
 import math
 import queue
+import re
 import secrets
 import socket
 import subprocess
@@ -44,8 +45,9 @@ BODY_KEYS = {
 }
 COUNT_MAX = 2**63 - 1
 # docs/wire.md section 3.7: what a hash is made of
-PARTS = {"system", "graph", "agents", "trigger", "run", "rule", "init"}
-RULES = ("predictor", "zero-input", "periodic", "predictor-zoh", "predictor-rebase")
+PARTS = {"system", "graph", "agents", "trigger", "run", "rule", "rule_params", "rule_source", "init"}
+# docs/wire.md section 3.6: a rule as --rule takes it, NAME or module:Name, maybe with (key=value,...)
+RULE = re.compile(r"[A-Za-z_][A-Za-z0-9_.:-]*(\(.*\))?")
 
 
 class Bad(Exception):
@@ -114,7 +116,8 @@ class Listener:
     def scenario(self, m):
         if not all(isinstance(m[k], str) for k in ("name", "text", "rule", "init", "hash")):
             raise Bad("scenario: a text field")
-        if m["rule"] not in RULES or m["init"] not in ("relay", "neighbors") or len(m["hash"]) != 16:
+        if not (len(m["rule"]) <= 255 and RULE.fullmatch(m["rule"])) or \
+                m["init"] not in ("relay", "neighbors") or len(m["hash"]) != 16:
             raise Bad("scenario: rule, init or hash")
         if not (m["t0"] is None or (is_real(m["t0"]) and abs(m["t0"] - time.time()) <= 86400)):
             raise Bad("scenario: t0")
