@@ -37,6 +37,7 @@ def main(conf: zenoh.Config, scenario: Scenario, opts: AgentOptions) -> int:
         try:
             opts = join(claimant, nonce, scenario.N, opts, f"scenario {scenario.name}", say)
             say = _sayer(opts.agent_id)
+            set_title(f"agent {opts.agent_id} run {opts.run}")  # the id is known from here on
             say(f"id {opts.agent_id} granted by the supervisor"
                 + (", resuming its checkpoint" if opts.restore else ""))
             node = AgentNode(scenario, opts, lambda put, reply, nbrs: AgentLink(
@@ -67,7 +68,9 @@ def run(argv: list[str], loader: Loader = load) -> int:
     """The whole agent process from its command line; the exit code (2: bad input)."""
     try:
         conf, sc, opts = parse(argv, loader)
-        set_title(f"agent {opts.agent_id} run {opts.run}")
+        wish = opts.wish
+        set_title(f"agent {wish.want} run {opts.run}" if wish.exact
+                  else f"agent (claiming an id) run {opts.run}")
         return main(conf, sc, opts)
     except (EtcnetError, ValueError, OSError) as exc:
         print(f"etcnet agent: error: {exc}", file=sys.stderr)
