@@ -99,6 +99,8 @@ def test_the_dynamic_rule_beside_its_scenario_runs_as_forked_agents_equal_to_the
     s = _net_run(tmp_path / "run", EXAMPLE)
     _bit_for_bit(s)
     assert s["rule"] == "dynamic:DynamicThreshold(lam=1.0,theta=1.0)"
+    first = (tmp_path / "run" / "log.txt").read_text().splitlines()[0]  # the run's main line
+    assert f"rule {s['rule']}, N = 6" in first, first
     assert (tmp_path / "run" / "dynamic.py").exists()  # the run folder reads back by itself
     import etcnet as api
 
@@ -111,6 +113,8 @@ def test_the_relative_rule_runs_as_subprocess_agents_equal_to_the_reference_and_
     s = _net_run(tmp_path / "rel", SCENARIOS / "disturbed.toml", "--rule",
                  f"{RELATIVE}(sigma=0.05)", "--launcher", "subprocess")
     _bit_for_bit(s)
+    first = (tmp_path / "rel" / "log.txt").read_text().splitlines()[0]
+    assert f"rule {RELATIVE}(sigma=0.05), N = 6" in first, first
     base = _net_run(tmp_path / "base", SCENARIOS / "disturbed.toml", "--rule", "predictor-zoh")
     res = etcnet("compare", str(tmp_path / "base"), str(tmp_path / "rel"), "--figure",
                  str(tmp_path / "cmp.png"))
