@@ -12,8 +12,8 @@ from typing import Callable
 
 from agent.ids import AUTO, id_value, wish_of
 from agent.node import AgentOptions
-from transport.flags import OneLineParser, add_zenoh_flags, integer, number, run_id
-from protocol.scenario import INITS, RULES, Scenario, load
+from transport.flags import OneLineParser, add_zenoh_flags, integer, number, rule_spec, run_id
+from protocol.scenario import INITS, Scenario, load
 
 # path -> scenario: ``load`` itself, or a cache of it (agent/forkserver.py)
 Loader = Callable[[str], Scenario]
@@ -27,7 +27,8 @@ def parser() -> OneLineParser:
                    help="1-based agent id, or auto: any id no live agent of the run holds, "
                         "granted by its supervisor at the join (default: $ETCNET_ID)")
     p.add_argument("--run", type=run_id, required=True, help="run id given by the supervisor")
-    p.add_argument("--rule", choices=RULES)
+    p.add_argument("--rule", type=rule_spec, help="the rule and its parameters, as the "
+                   "supervisor gives them (docs/rules.md)")
     p.add_argument("--init", choices=INITS)
     p.add_argument("--telemetry-every", type=integer(1), default=5, metavar="STEPS",
                    help="at least STEPS steps between two telemetry messages, and at most "

@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 from protocol.wire import keys
-from protocol.model import PREDICTOR_RULES
 from transport.settings import agent_user
 from protocol.wire.bodies import Handshake, Ready, Start, Stop, Summary, Telemetry, data_of
 from protocol.fingerprint import difference, fingerprint_parts
@@ -113,7 +112,7 @@ class Supervisor:
         self.trace: str | None = None  # the traceback of an unexpected error, if one ended the run
         self.view = View(sc.N, sc.run.h, sc.run.T)
         n, N = sc.n, sc.N
-        theta = (N - 1) * n if sc.trigger.rule in PREDICTOR_RULES else 0
+        theta = (N - 1) * n if sc.trigger.instance.carries_theta else 0
         self.inbox = Inbox(Expect(self.run, None, n, theta, N, sc.run.steps, time.time))
         self.hash, self.parts = fingerprint_parts(sc)
         # every callback only queues; the main thread blocks on the queue (no polling)
@@ -237,7 +236,7 @@ class Supervisor:
     def _agent_argv(self, i: int) -> list[str]:
         argv = [self.opts.scenario_path, "--id", str(i), "--run", self.run,
                 "-e", self.opts.endpoint, "--telemetry-every", str(self.opts.telemetry_every),
-                "--rule", self.sc.trigger.rule, "--init", self.sc.init,
+                "--rule", self.sc.trigger.spec, "--init", self.sc.init,
                 "--supervisor-grace", str(self.opts.supervisor_grace), "--parent", str(os.getpid()),
                 *self.opts.agent_flags]
         if self.opts.secrets is not None:
@@ -346,7 +345,7 @@ class Supervisor:
     def _scenario_reply(self) -> bytes:
         """The reply of the scenario queryable (on Zenoh's thread: it only reads)."""
         sc = self.sc
-        return encode(RunScenario(self.run, sc.name, self.scenario_text, sc.trigger.rule, sc.init,
+        return encode(RunScenario(self.run, sc.name, self.scenario_text, sc.trigger.spec, sc.init,
                                   self.hash, self.p.t0, self.opts.scale))
 
     def _control(self, body: Handshake | Start | Stop) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from protocol.reference import SETTLE_LEVEL, consensus_error, settle_time, simulate, summarize
+from protocol.ruleload import module_origin
 from protocol.scenario import Scenario
 from supervisor.runfolder import figures
 from supervisor.runfolder.files import write_json
@@ -59,6 +60,19 @@ def network_summary(r: RunResult) -> tuple[dict, np.ndarray | None, np.ndarray |
     return out, x, e, steps
 
 
+def _copy_rule_module(sc: Scenario, out: Path) -> None:
+    """A rule module that lies beside the scenario file goes beside its copy too, where a
+    reader of the run folder (replay, compare, etcnet.RunFolder) looks first."""
+    origin, folder = module_origin(sc.trigger.rule), sc.trigger.folder
+    if origin is None or folder is None or origin.parent != Path(folder):
+        return
+    if origin.is_dir():
+        shutil.copytree(origin, out / origin.name, ignore=shutil.ignore_patterns("__pycache__"),
+                        dirs_exist_ok=True)
+    else:
+        shutil.copyfile(origin, out / origin.name)
+
+
 def write_outputs(r: RunResult, rec: Recorder) -> dict:
     """Write ``summary.json``, figures, ``report.md`` and ``run.mcap``; return the summary."""
     sc, folder = r.scenario, r.out
@@ -67,7 +81,7 @@ def write_outputs(r: RunResult, rec: Recorder) -> dict:
     net["reference"] = ref
     net["scale"] = r.scale
     net["run_id"] = r.run_id
-    net["scenario"], net["rule"], net["init"] = sc.name, sc.trigger.rule, sc.init
+    net["scenario"], net["rule"], net["init"] = sc.name, sc.trigger.spec, sc.init
     # the wall instants that put log lines and telemetry on the sim clock (run.mcap, replay)
     net["t0"], net["log_wall0"] = r.t0, r.log_wall0
     complete = x is not None and net["final_step"] == sc.run.steps
@@ -84,6 +98,7 @@ def write_outputs(r: RunResult, rec: Recorder) -> dict:
     scenario_copy = folder / SCENARIO_FILE  # what replay and run.mcap re-read
     if not scenario_copy.exists():
         shutil.copyfile(r.scenario_path, scenario_copy)
+        _copy_rule_module(sc, folder)
     figs = _figures(sc, folder, x, e, steps, trace) if x is not None else {}
     (folder / "report.md").write_text(_report(sc, net, figs))
     many = sc.N > COLLAPSE_ABOVE  # totals only: a list of 100 counts is no log line
@@ -188,7 +203,7 @@ def _agent_table(net: dict) -> list[str]:
 
 def _report(sc: Scenario, net: dict, figs: dict) -> str:
     ref = net["reference"]
-    lines = [f"# etcnet run {net['run_id']}: {sc.name}, rule {sc.trigger.rule}", "",
+    lines = [f"# etcnet run {net['run_id']}: {sc.name}, rule {sc.trigger.spec}", "",
              f"N = {sc.N} agent processes over Zenoh, h = {sc.run.h} s, T = {sc.run.T} s, "
              f"delay = {sc.run.delay}, scale {net['scale']:g}, init {sc.init}."]
     lines += ["", sentence(net, sc.run.steps)]

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--agents: the scenario {args.scenario} has {sc.N} agents, found "
                          f"{args.agents} (the supervisor waits for exactly N)")
     r = K8sRun(Path(args.scenario).read_text(), sc.N, args.run_id, args.image,
-               args.scale or sc.run.scale, sc.trigger.rule, sc.init, args.namespace)
+               args.scale or sc.run.scale, sc.trigger.spec, sc.init, args.namespace)
     header = (f"etcnet run {args.run_id} on Kubernetes: {sc.name}, N = {sc.N} agents, image "
               f"{args.image}\n(etcnet deploy k8s {args.scenario} --run-id {args.run_id} --image "
               f"{args.image}; docs/deployment.md)")

@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from protocol.errors import ScenarioError
     from supervisor.run.hosting import Hosting, host
     from supervisor.run.network_run import RunOptions
+    from supervisor.runfolder.files import label
     from supervisor.runfolder.result import ENDINGS
     from supervisor.scenarios import PAPER, scenario_from_args
     from transport import sched
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
                          f"of wall time, more than a day (expected >= {sc.run.T / MAX_WALL_S:.3g})")
     rid = args.run_id or secrets.token_hex(4)
     out = Path(args.out) if args.out else Path("runs") / (
-        time.strftime("%Y%m%d-%H%M%S") + f"-{sc.name}-{sc.trigger.rule}-{rid}")
+        time.strftime("%Y%m%d-%H%M%S") + f"-{sc.name}-{label(sc.trigger.spec)}-{rid}")
     flags = (*(("--rt-priority", str(args.rt_priority)) if args.rt_priority else ()),
              *(("--every-step",) if args.every_step else ()))
     opts = RunOptions(path, out, scale, args.external, args.telemetry_every, args.grace,
@@ -96,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
                       agent_flags=flags)
     hosting = Hosting(ZenohFlags.of(args), args.secure, args.router_timeout, args.foxglove,
                       args.overwrite)
-    set_title(f"supervisor run {rid} ({sc.name}, {sc.trigger.rule}, N = {sc.N})")
+    set_title(f"supervisor run {rid} ({sc.name}, {sc.trigger.spec}, N = {sc.N})")
     summary, trace = host(sc, opts, hosting, lambda line: print(f"etcnet run: {line}", flush=True))
     print(f"wrote {out / 'report.md'}")
     ending = summary["ending"]
