@@ -75,6 +75,11 @@ def run(argv: list[str], loader: Loader = load) -> int:
     except (EtcnetError, ValueError, OSError) as exc:
         print(f"etcnet agent: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Ctrl-C while it waits for its router or supervisor (the run's own SIGINT handler
+        # comes with the node): the session is closed on the way out, nothing was held
+        print("etcnet agent: interrupted before its run started", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

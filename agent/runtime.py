@@ -41,6 +41,10 @@ Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
 # redraws (10 a second of 100 agents' telemetry costs a fifth of a run's CPU: encoding,
 # both Zenoh ends, the supervisor's decoding and its log)
 TELEMETRY_PERIOD_S = 0.2
+# a stop's reason (supervisor/run/network_run.py _stop) as an agent's log says it
+STOP_WHY = {"refused": "start refused (its log.txt says why: a clock off, another scenario, "
+                       "rule or init)", "interrupted": "interrupted (a signal to the supervisor)",
+            "error": "an error in the supervisor"}
 # agent i takes its boundaries (i - 1) / N of this fraction of a step after the deadline, so
 # that N agents do not all wake at the same instant; a record made at step s is needed at
 # s + 1: with the spread a record still has at least 3/4 of a step of wall time to arrive (a
@@ -406,6 +410,9 @@ class AgentRuntime:
         if msg is None:
             return
         if msg.kind == "stop":
+            if msg.body.reason != "end":
+                # a refused start, an interrupted or failed run: the agent's own host says why
+                self.say(f"the supervisor stopped the run: {STOP_WHY.get(msg.body.reason, msg.body.reason)}")
             self._stop()
         elif (msg.kind == "handshake" and self.phase in HANDSHAKE_AGAIN
               and msg.body.hash == self.hash):

@@ -145,7 +145,7 @@ def _report(base: Scenario, results: dict, horizon: dict, figs: dict[str, Path],
               "to every rule as the error meets it (below).", "",
               "## When the threshold meets rounding noise", "",
               f"With c0 = 0, `predictor-zoh` on this example over T = {horizon['T']:g} s fires its first "
-              f"event at t = {horizon['first_event_t']} s, when `c1 exp(-alpha t)` falls to the "
+              f"event at t = {horizon['first_event_t']:.2f} s, when `c1 exp(-alpha t)` falls to the "
               "floating-point disagreement between the prediction and the plant (about 1e-13 after a "
               f"minute); over that horizon it fires {horizon['events_c0_0']} events in all. A floor "
               f"c0 = {horizon['c0_floor']:g} removes them: {horizon['events_with_floor']} events over the "

@@ -5,10 +5,12 @@ live Foxglove view, the run itself (supervisor/run/network_run.py), however it e
 from __future__ import annotations
 
 import os
+import shutil
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
+from protocol.errors import EtcnetError
 from protocol.scenario import Scenario
 from protocol.wire import keys
 from supervisor.credentials import Secrets, load_secrets, make_secrets
@@ -68,7 +70,31 @@ def host(sc: Scenario, opts: RunOptions, h: Hosting, say: Callable[[str], None]
     traceback."""
     f = h.zenoh
     mode, endpoint, listen = endpoints(f)
-    fresh_folder(opts.out, h.overwrite)
+    created = not opts.out.exists()
+    fresh_folder(opts.out, h.overwrite)  # empty from here on: a refusal below leaves it so
+    started = [False]
+    try:
+        return _hosted(sc, opts, h, say, mode, endpoint, listen, started)
+    except (EtcnetError, ValueError, OSError):
+        if not started[0]:
+            # bad input (an endpoint, a --cfg, a TLS file, a busy --foxglove port): exit 2 and
+            # no run folder, as for every other refusal
+            _undo(opts.out, created)
+        raise
+
+
+def _undo(out: Path, created: bool) -> None:
+    """The folder as it was before the refused run: gone if we made it, else empty again."""
+    if created:
+        shutil.rmtree(out, ignore_errors=True)
+        return
+    for entry in out.iterdir():
+        shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
+
+
+def _hosted(sc: Scenario, opts: RunOptions, h: Hosting, say: Callable[[str], None], mode: str,
+            endpoint: str, listen: list[str], started: list[bool]) -> tuple[dict, str | None]:
+    f = h.zenoh
     extra, creds = security(h, opts.out, sc.N)
     if f.connect:
         # a supervisor gives up on a router that never answers (agents started by hand wait)
@@ -89,6 +115,7 @@ def host(sc: Scenario, opts: RunOptions, h: Hosting, say: Callable[[str], None]
         try:
             live = start_live(h.foxglove, sup.view, sup.rec)
             with Signals() as signals:
+                started[0] = True  # from here on every ending writes its run folder
                 summary = sup.execute(signals)
         finally:
             if live is not None:

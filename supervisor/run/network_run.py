@@ -144,6 +144,10 @@ class Supervisor:
             signals.disarm()
         guarded(self._stop, self._ended)
         self._judge()
+        # the reference run and the figures take seconds (tens at 100 agents): said, or a user
+        # sees nothing between the agents' exits and the last line
+        self.rec.log("agents done; writing the run folder (the reference run, figures, report.md, "
+                     "run.mcap)")
         return write_outputs(self.result(), self.rec)
 
     def result(self) -> RunResult:

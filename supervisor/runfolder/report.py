@@ -93,6 +93,12 @@ def write_outputs(r: RunResult, rec: Recorder) -> dict:
         net["settle_level"] = SETTLE_LEVEL
         net["settle_time"] = settle_time(consensus_error(x), sc.run.h)
         net["settle_time_reference"] = settle_time(consensus_error(trace.x), sc.run.h)
+    if x is not None and not complete:
+        # a partial run is held against the reference at the same step, not at T
+        k = net["final_step"]
+        net["reference_at_stop"] = {
+            "step": k, "events": [sum(1 for s in steps_i if s <= k) for steps_i in trace.event_steps],
+            "consensus_error": float(consensus_error(trace.x[: k + 1])[-1])}
     write_json(net, folder / "summary.json")
     write_agent_table(net, folder / AGENTS_CSV)
     scenario_copy = folder / SCENARIO_FILE  # what replay and run.mcap re-read
@@ -101,14 +107,39 @@ def write_outputs(r: RunResult, rec: Recorder) -> dict:
         _copy_rule_module(sc, folder)
     figs = _figures(sc, folder, x, e, steps, trace) if x is not None else {}
     (folder / "report.md").write_text(_report(sc, net, figs))
-    many = sc.N > COLLAPSE_ABOVE  # totals only: a list of 100 counts is no log line
-    rec.log(f"events {net['events_total'] if many else net['events']} (reference "
-            f"{ref['events_total'] if many else ref['events']}); final consensus error "
-            f"{net['consensus_error_final']} (reference {ref['consensus_error_final']:.6e}); "
+    rec.log(f"{_against_reference(net, ref, sc.N > COLLAPSE_ABOVE)}; "
             f"late {sum(v or 0 for v in net['late_records'])}, overruns "
             f"{sum(v or 0 for v in net['overruns'])}, lost {net['agents_lost']}")
     _recording(folder, rec)
     return net
+
+
+def _against_reference(net: dict, ref: dict, many: bool) -> str:
+    """The console's line of events and error beside the reference's (at the stop if partial;
+    totals only for many agents: a list of 100 counts is no log line)."""
+    at = net.get("reference_at_stop")
+    events = (net["events_total"] if many else net["events"])
+    if net["consensus_error_final"] is None:
+        return f"events {events} (reference {ref['events_total'] if many else ref['events']}); no state reached"
+    if at is None:
+        return (f"events {events} (reference {ref['events_total'] if many else ref['events']}); "
+                f"final consensus error {net['consensus_error_final']} (reference "
+                f"{ref['consensus_error_final']:.6e})")
+    return (f"events up to step {at['step']} {events} (reference "
+            f"{sum(at['events']) if many else at['events']}); consensus error at step {at['step']} "
+            f"{net['consensus_error_final']:.6e} (reference {at['consensus_error']:.6e})")
+
+
+def _error_line(net: dict, ref: dict) -> str:
+    at = net.get("reference_at_stop")
+    if at is not None:
+        return (f"- consensus error at the last step {at['step']} (the run was cut short): network "
+                f"{_fmt(net['consensus_error_final'], '.6e')}, reference at that step "
+                f"{at['consensus_error']:.6e}; events up to it {net['events_total']}, reference "
+                f"{sum(at['events'])}")
+    return (f"- final consensus error `||delta(T)||`: network "
+            f"{_fmt(net['consensus_error_final'], '.6e')}, reference {ref['consensus_error_final']:.6e}"
+            + (f" (difference {net['consensus_error_diff']:.1e})" if "consensus_error_diff" in net else ""))
 
 
 def _recording(out: Path, rec: Recorder) -> None:
@@ -226,9 +257,7 @@ def _report(sc: Scenario, net: dict, figs: dict) -> str:
     lines += [""] + _agent_table(net)
     lines += ["", f"- events after t = 0: network {net['events_total']}, reference {ref['events_total']}; "
               f"messages {net['messages']} (t = 0 included), handshake {net['handshake_messages']}",
-              f"- final consensus error `||delta(T)||`: network "
-              f"{_fmt(net['consensus_error_final'], '.6e')}, reference {ref['consensus_error_final']:.6e}"
-              + (f" (difference {net['consensus_error_diff']:.1e})" if "consensus_error_diff" in net else ""),
+              _error_line(net, ref),
               f"- rejected messages by reason: {net['rejected'] or 'none'}",
               f"- ids claimed at the join: {net['claims']['granted']} granted, refused by reason: "
               f"{net['claims']['refused'] or 'none'}",

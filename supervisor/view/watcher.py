@@ -166,6 +166,11 @@ def watch(expected: Expected, run_id: str, flags: ZenohFlags, credentials: Path 
                 print(f"foxglove: serving ws://127.0.0.1:{w.live.port}", flush=True)
             print(f"watching run {run_id} ({sc.name}, {sc.trigger.spec}, N = {sc.N}, T = "
                   f"{sc.run.T:g} s) via {', '.join(flags.connect)}", flush=True)
+            if info.t0 is not None and time.time() > info.t0 + sc.run.T / info.scale:
+                # its agents are done: what they sent is in the run folder, not on the wire
+                say(f"run {run_id} reached T = {sc.run.T:g} s "
+                    f"{time.time() - info.t0 - sc.run.T / info.scale:.1f} s ago; its supervisor is "
+                    "writing its report: read it in its run folder (or etcnet replay it)")
             _loop(w, end)
         except KeyboardInterrupt:
             pass

@@ -111,7 +111,8 @@ def odd_agent_out(ours: Path, theirs: list[str], run: str, out: Path, odd: int =
                   ) -> tuple[int, str, list[int]]:
     """An external supervisor of ``ours`` and six agents by hand, agent ``odd`` started with
     ``theirs`` (its scenario and flags) in place of ``ours``: the supervisor's exit code and
-    stderr, and every agent's exit code (all are killed after)."""
+    stderr, and every agent's exit code (all are killed after); each agent's output is kept
+    beside ``out``, in ``agent-<i>.out``."""
     from transport.config import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -120,7 +121,8 @@ def odd_agent_out(ours: Path, theirs: list[str], run: str, out: Path, odd: int =
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     agents = [subprocess.Popen([sys.executable, "-m", "agent", *(theirs if i == odd else [str(ours)]),
                                 "--id", str(i), "--run", run, "-e", endpoint], cwd=REPO,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                               stdout=(out.parent / f"agent-{i}.out").open("w"),
+                               stderr=subprocess.STDOUT)
               for i in range(1, 7)]
     try:
         _, err = sup.communicate(timeout=LIMITS.run)

@@ -45,6 +45,9 @@ def test_an_agent_with_another_scenario_is_refused_by_name_with_both_hashes(tmp_
     said = {"run": "its [run];", "rule": "its rule zero-input (not predictor);"}[differs]
     assert said in err, err
     assert codes == [0] * 6  # every agent stopped by the supervisor, none left waiting
+    # and each agent's own output says the start was refused, not only "stopped"
+    said3 = (out.parent / "agent-3.out").read_text()
+    assert "the supervisor stopped the run: start refused" in said3, said3
     s = json.loads((out / "summary.json").read_text())
     assert s["ending"] == "refused" and "agent 3" in s["refused"]
 

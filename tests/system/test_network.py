@@ -88,6 +88,11 @@ def test_a_signal_mid_run_stops_everyone_and_writes_the_run_folder(tmp_path, sig
     assert s["agents_lost"] == [] and s["agent_status"] == ["stopped"] * 6, s["agent_status"]
     report = (out / "report.md").read_text()
     assert f"Interrupted** ({sig.name})" in report and "| lost |" not in report
+    # held against the reference at the step it stopped at, not at T
+    at = s["reference_at_stop"]
+    assert at["step"] == s["final_step"] and sum(at["events"]) <= s["reference"]["events_total"]
+    assert f"consensus error at the last step {at['step']}" in report, report
+    assert f"reference at that step {at['consensus_error']:.6e}" in report
     assert err.strip().count("\n") == 0 and "Traceback" not in err and sig.name in err, err
     recorded = [json.loads(x) for x in lines(out / "events.jsonl")]
     assert len(recorded) >= 6  # at least every t = 0 record
