@@ -89,6 +89,17 @@ def integer(minimum: int) -> Callable[[str], int]:
     return parse
 
 
+PORTS = range(0, 65536)
+
+
+def port(text: str) -> int:
+    """An argparse type: a TCP port 0..65535 (0: any free port, where a listener takes it)."""
+    if not text.isdigit() or int(text) not in PORTS:
+        raise argparse.ArgumentTypeError(f"expected a port {PORTS.start}..{PORTS.stop - 1}, "
+                                         f"found {text!r}")
+    return int(text)
+
+
 RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
 

@@ -26,7 +26,9 @@ FOXGLOVE_PORT = 8765  # Foxglove's own default for a WebSocket connection
 
 def add_foxglove_flag(p: argparse.ArgumentParser) -> None:
     """``--foxglove [PORT]``: serve the topics live (supervisor/view/foxglove_live.py)."""
-    p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, metavar="PORT",
+    from transport.flags import port
+
+    p.add_argument("--foxglove", nargs="?", type=port, const=FOXGLOVE_PORT, metavar="PORT",
                    help=f"serve the run live to Foxglove on ws://127.0.0.1:PORT (default "
                         f"{FOXGLOVE_PORT}; 0 picks a free port)")
 

@@ -10,6 +10,8 @@ import asyncio
 import signal
 from dataclasses import dataclass
 
+from transport.flags import PORTS
+
 CHUNK = 65536
 
 
@@ -25,8 +27,9 @@ class ProxySpec:
 def parse_hostport(text: str, field: str) -> tuple[str, int]:
     """``HOST:PORT`` (``tcp/`` allowed in front); ValueError names ``field`` otherwise."""
     host, sep, port = text.removeprefix("tcp/").rpartition(":")
-    if not sep or not host or not port.isdigit():
-        raise ValueError(f"{field}: expected HOST:PORT, found {text!r}")
+    if not sep or not host or not port.isdigit() or int(port) not in PORTS:
+        raise ValueError(f"{field}: expected HOST:PORT (PORT {PORTS.start}..{PORTS.stop - 1}), "
+                         f"found {text!r}")
     return host, int(port)
 
 

@@ -111,6 +111,21 @@ def _rule_cases(tmp: Path, run: list[str]) -> list[tuple[str, list[str], str]]:
     ]
 
 
+def _trial_cases(tmp: Path, run: list[str], a_file: Path
+                 ) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
+    """What a new user's trial ran into: ports out of range, URLs, files named by options."""
+    proxy = ["delay-proxy", "--to", "127.0.0.1:1", "--delay-ms", "1", "--listen"]
+    return [
+        ("foxglove port too large", [*run, "--foxglove", "99999"], ("--foxglove", "0..65535")),
+        ("foxglove port negative", [*run, "--foxglove", "-5"], "--foxglove"),
+        ("replay foxglove port too large", ["replay", str(tmp / "a-run"), "--foxglove", "70000"],
+         "--foxglove"),
+        ("delay-proxy port too large", [*proxy, "127.0.0.1:99999"], ("--listen", "99999")),
+        ("delay-proxy listen not of this host", [*proxy, "10.255.255.1:1234"],
+         "--listen 10.255.255.1:1234"),
+    ]
+
+
 def _cases(tmp: Path, live_port: int, full_port: int = 0
            ) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
     """(case, argv after 'etcnet', what the line must name: a string or all of a tuple)."""
@@ -123,7 +138,7 @@ def _cases(tmp: Path, live_port: int, full_port: int = 0
     held.mkdir(exist_ok=True)
     for name in ("trajectories.csv", "errors.csv", "events.csv", "summary.json"):
         (held / name).write_text("x")
-    return [*_scenario_cases(tmp), *_rule_cases(tmp, run),
+    return [*_scenario_cases(tmp), *_rule_cases(tmp, run), *_trial_cases(tmp, run, a_file),
         ("simulate --out a folder that holds files", ["simulate", PAPER, "--out", str(held)],
          ("--out", "--overwrite")),
         ("compare a simulate --out folder", ["compare", str(held), str(held)],

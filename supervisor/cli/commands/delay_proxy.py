@@ -19,6 +19,10 @@ def run(args: argparse.Namespace) -> int:
     from transport.title import set_title
 
     set_title(f"delay-proxy {args.listen} -> {args.to} ({args.delay_ms:g} ms)")
-    serve(ProxySpec(parse_hostport(args.listen, "--listen"), parse_hostport(args.to, "--to"),
-                    args.delay_ms / 1e3))
+    spec = ProxySpec(parse_hostport(args.listen, "--listen"), parse_hostport(args.to, "--to"),
+                     args.delay_ms / 1e3)
+    try:
+        serve(spec)
+    except OSError as exc:  # the bind: the only OS error that leaves serve (a peer's is handled)
+        raise ValueError(f"--listen {args.listen}: {exc.strerror or exc}") from None
     return 0
