@@ -120,6 +120,8 @@ def _trial_cases(tmp: Path, run: list[str], a_file: Path
         ("foxglove port negative", [*run, "--foxglove", "-5"], "--foxglove"),
         ("replay foxglove port too large", ["replay", str(tmp / "a-run"), "--foxglove", "70000"],
          "--foxglove"),
+        ("foxglove-probe URL not ws", ["foxglove-probe", "garbage"], ("url", "ws://HOST:PORT")),
+        ("foxglove-probe URL without port", ["foxglove-probe", "ws://127.0.0.1"], "url"),
         ("delay-proxy port too large", [*proxy, "127.0.0.1:99999"], ("--listen", "99999")),
         ("delay-proxy listen not of this host", [*proxy, "10.255.255.1:1234"],
          "--listen 10.255.255.1:1234"),

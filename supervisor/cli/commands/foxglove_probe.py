@@ -8,8 +8,22 @@ import argparse
 from transport.flags import integer, number
 
 
+def ws_url(text: str) -> str:
+    """An argparse type: ``ws://HOST:PORT`` or ``wss://HOST:PORT`` (a path may follow)."""
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(text)
+        good = parts.scheme in ("ws", "wss") and bool(parts.hostname) and parts.port is not None
+    except ValueError:  # a port out of 0..65535 or not a number
+        good = False
+    if not good:
+        raise argparse.ArgumentTypeError(f"expected ws://HOST:PORT or wss://HOST:PORT, found {text!r}")
+    return text
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("url", nargs="?", default="ws://127.0.0.1:8765",
+    p.add_argument("url", nargs="?", type=ws_url, default="ws://127.0.0.1:8765",
                    help="the server, as --foxglove printed it (default ws://127.0.0.1:8765)")
     p.add_argument("--topic", action="append", metavar="TOPIC",
                    help="wait for one message of this topic (repeatable; default: any topic)")
