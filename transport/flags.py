@@ -1,4 +1,5 @@
-"""The command-line flags every etcnet process shares (argparse only, no zenoh, no I/O).
+"""The command-line flags every etcnet process shares (argparse only, no zenoh; no I/O but a
+look that a named file opens).
 
 ``add_zenoh_flags`` gives the zenoh-python examples' ``-m/-e/-l/-c`` flags (plus ``--cfg`` and
 the TLS files); :class:`ZenohFlags` is what they say, typed, for the library functions.
@@ -25,9 +26,11 @@ def add_zenoh_flags(p: argparse.ArgumentParser, mode: bool = True, connect: bool
     p.add_argument("-c", "--config", metavar="FILE", help="zenoh JSON5 configuration file")
     p.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
                    help="zenoh configuration entry, e.g. 'transport/link/tx/lease:1000'")
-    p.add_argument("--tls-ca", metavar="PEM", help="CA certificate that signed the other side (tls/ endpoints)")
-    p.add_argument("--tls-cert", metavar="PEM", help="this side's TLS certificate")
-    p.add_argument("--tls-key", metavar="PEM", help="this side's TLS private key")
+    # a missing file would only show as the router's timeout (Zenoh reads it when it connects)
+    p.add_argument("--tls-ca", type=readable_file, metavar="PEM",
+                   help="CA certificate that signed the other side (tls/ endpoints)")
+    p.add_argument("--tls-cert", type=readable_file, metavar="PEM", help="this side's TLS certificate")
+    p.add_argument("--tls-key", type=readable_file, metavar="PEM", help="this side's TLS private key")
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,17 @@ def port(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a port {PORTS.start}..{PORTS.stop - 1}, "
                                          f"found {text!r}")
     return int(text)
+
+
+def readable_file(text: str) -> str:
+    """An argparse type: the path of a file this process can read (opened once, to know)."""
+    try:
+        with open(text, "rb"):
+            pass
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected a readable file, found {text!r} ({exc.strerror})") from None
+    return text
 
 
 RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")

@@ -125,6 +125,12 @@ def _trial_cases(tmp: Path, run: list[str], a_file: Path
         ("delay-proxy port too large", [*proxy, "127.0.0.1:99999"], ("--listen", "99999")),
         ("delay-proxy listen not of this host", [*proxy, "10.255.255.1:1234"],
          "--listen 10.255.255.1:1234"),
+        ("tls CA missing", [*run, "--tls-ca", str(tmp / "no-ca.pem")], ("--tls-ca", "no-ca.pem")),
+        ("tls cert missing", [*run, "--tls-cert", str(tmp / "no.pem"), "--tls-key", str(a_file)],
+         "--tls-cert"),
+        ("tls key a folder", [*run, "--tls-cert", str(a_file), "--tls-key", str(tmp)], "--tls-key"),
+        ("watch credentials missing", ["watch", "r", "-e", "tcp/127.0.0.1:1", "--credentials",
+                                       str(tmp / "no.cred"), "--for", "2"], "--credentials"),
     ]
 
 

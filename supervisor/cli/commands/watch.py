@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 from supervisor.cli.choices import add_foxglove_flag, add_router_timeout, add_scenario_choices
-from transport.flags import ZenohFlags, add_zenoh_flags, number
+from transport.flags import ZenohFlags, add_zenoh_flags, number, readable_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,7 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", help="refuse to watch unless the run runs this scenario file "
                    "(default: whatever the run's supervisor says it runs)")
     add_scenario_choices(p)
-    p.add_argument("--credentials", metavar="FILE",
+    p.add_argument("--credentials", type=readable_file, metavar="FILE",
                    help="'user:password' file for a --secure run, e.g. secrets/supervisor.cred")
     p.add_argument("--for", dest="seconds", type=number(above=0), metavar="SECONDS",
                    help="stop after this long, whatever it waits for (default: when the run ends)")
