@@ -13,14 +13,20 @@ from transport.settings import settings
 # Zenoh's messages end with the Rust source location, of no use to a user
 _LOCATION = re.compile(r"\s+at /\S+\.rs:\d+\.?")
 _JSON5 = re.compile(r'Json5Err\(Message \{ msg: "(.*?)", location')
+# a JSON5 syntax error is a drawing over several lines: "--> 1:4", the value, a caret, "= expected"
+_DRAWN = re.compile(r"-->\s*(\d+):(\d+).*\n\s*= ([^\n]*)", re.S)
 
 
 def reason(exc: BaseException) -> str:
-    """Zenoh's error text without source locations and wrappers."""
+    """Zenoh's error text in one line, without source locations and wrappers."""
     text = str(exc)
     m = _JSON5.search(text)
-    text = m.group(1) if m else text
-    return _LOCATION.sub("", text).strip()
+    text = m.group(1).replace("\\n", "\n") if m else text  # the message's newlines, escaped
+    drawn = _DRAWN.search(text)
+    if drawn:
+        line, column, said = drawn.groups()
+        text = f"{said} (at line {line}, column {column} of the value)"
+    return " ".join(_LOCATION.sub("", text).split())
 
 
 def make_config(mode: str, connect: Sequence[str], listen: Sequence[str], config_file: str | None,

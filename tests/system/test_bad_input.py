@@ -131,6 +131,8 @@ def _trial_cases(tmp: Path, run: list[str], a_file: Path
         ("tls key a folder", [*run, "--tls-cert", str(a_file), "--tls-key", str(tmp)], "--tls-key"),
         ("watch credentials missing", ["watch", "r", "-e", "tcp/127.0.0.1:1", "--credentials",
                                        str(tmp / "no.cred"), "--for", "2"], "--credentials"),
+        ("cfg value not JSON5", [*run, "--cfg", "transport/link/tx/lease:abc"],
+         ("--cfg transport/link/tx/lease", "expected")),
     ]
 
 
@@ -276,7 +278,8 @@ def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor,
                          text=True, timeout=LIMITS.command)
     err = res.stderr.strip()
     assert res.returncode == 2, (res.returncode, err, res.stdout[-500:])
-    assert "\n" not in err and "Traceback" not in err, err
+    # Zenoh's escaped newlines too ("\\n" printed as two characters)
+    assert "\n" not in err and "\\n" not in err and "Traceback" not in err, err
     assert all(n in err for n in ((named,) if isinstance(named, str) else named)), err
     assert _ours() - before - {live_pid} == set(), "processes left running"
     print(f"\n{case}: {err}")
