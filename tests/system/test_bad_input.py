@@ -133,6 +133,8 @@ def _trial_cases(tmp: Path, run: list[str], a_file: Path
                                        str(tmp / "no.cred"), "--for", "2"], "--credentials"),
         ("cfg value not JSON5", [*run, "--cfg", "transport/link/tx/lease:abc"],
          ("--cfg transport/link/tx/lease", "expected")),
+        ("router agents without secure", ["router", "--agents", "3", "-l", "tcp/127.0.0.1:0"],
+         "--agents: only with --secure"),
     ]
 
 

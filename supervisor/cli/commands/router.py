@@ -22,6 +22,8 @@ def run(args: argparse.Namespace) -> int:
 
     from supervisor.tools.router_node import route
 
+    if args.agents is not None and args.secure is None:
+        raise ValueError("--agents: only with --secure (it makes the agents' credentials)")
     route(ZenohFlags.of(args), Path(args.secure) if args.secure else None, args.agents,
           args.exit_after_run)
     return 0
