@@ -135,6 +135,8 @@ def _trial_cases(tmp: Path, run: list[str], a_file: Path
          ("--cfg transport/link/tx/lease", "expected")),
         ("router agents without secure", ["router", "--agents", "3", "-l", "tcp/127.0.0.1:0"],
          "--agents: only with --secure"),
+        ("k8s namespace not a label", ["deploy", "k8s", PAPER, "--namespace", "Bad_NS"],
+         ("--namespace", "RFC 1123")),
     ]
 
 

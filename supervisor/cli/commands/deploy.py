@@ -4,11 +4,23 @@
 from __future__ import annotations
 
 import argparse
+import re
 
 from supervisor.cli.choices import add_scenario_choices
 from transport.flags import integer, number, run_id
 
 ENGINES = ("k8s",)
+# Kubernetes' rule for a namespace's name (an RFC 1123 label); kubectl would refuse it later
+LABEL = re.compile(r"[a-z0-9]([-a-z0-9]{0,61}[a-z0-9])?")
+
+
+def namespace(text: str) -> str:
+    """An argparse type: a Kubernetes namespace name."""
+    if not LABEL.fullmatch(text):
+        raise argparse.ArgumentTypeError(
+            f"expected an RFC 1123 label (1-63 of a-z, 0-9 and '-', starting and ending with a "
+            f"letter or digit), found {text!r}")
+    return text
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,7 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--image", default="etcnet:latest", help="the etcnet image every pod runs")
     p.add_argument("--scale", type=number(above=0), help="sim seconds per wall second "
                    "(default: run.scale)")
-    p.add_argument("--namespace", help="the namespace of every object (default: kubectl's)")
+    p.add_argument("--namespace", type=namespace, help="the namespace of every object "
+                   "(default: kubectl's)")
     add_scenario_choices(p)
 
 
