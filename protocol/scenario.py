@@ -285,7 +285,7 @@ def _matrix(value: Any, field: str, rows: int | None = None, cols: int | None = 
         raise ScenarioError(field, expected + " (a list of rows)", repr(value)[:60])
     widths = {len(r) for r in value}
     if len(widths) != 1 or 0 in widths:
-        raise ScenarioError(field, expected, f"ragged rows of lengths {sorted(widths)}")
+        raise ScenarioError(field, expected, f"ragged rows of lengths {[len(r) for r in value]}")
     for r in value:
         for v in r:
             if isinstance(v, bool) or not isinstance(v, (int, float)):

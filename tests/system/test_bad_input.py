@@ -137,6 +137,8 @@ def _trial_cases(tmp: Path, run: list[str], a_file: Path
          "--agents: only with --secure"),
         ("k8s namespace not a label", ["deploy", "k8s", PAPER, "--namespace", "Bad_NS"],
          ("--namespace", "RFC 1123")),
+        ("ragged rows, lengths in row order", ["check", _variant(tmp, "ragged", (
+            "A = [[0.0, 1.0], [-1.0, 0.0]]", "A = [[0.0, 1.0], [-1.0]]"))], ("system.A", "[2, 1]")),
     ]
 
 
