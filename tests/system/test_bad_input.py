@@ -111,6 +111,37 @@ def _rule_cases(tmp: Path, run: list[str]) -> list[tuple[str, list[str], str]]:
     ]
 
 
+def _trial_cases(tmp: Path, run: list[str], a_file: Path
+                 ) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
+    """What a new user's trial ran into: ports out of range, URLs, files named by options."""
+    proxy = ["delay-proxy", "--to", "127.0.0.1:1", "--delay-ms", "1", "--listen"]
+    return [
+        ("foxglove port too large", [*run, "--foxglove", "99999"], ("--foxglove", "0..65535")),
+        ("foxglove port negative", [*run, "--foxglove", "-5"], "--foxglove"),
+        ("replay foxglove port too large", ["replay", str(tmp / "a-run"), "--foxglove", "70000"],
+         "--foxglove"),
+        ("foxglove-probe URL not ws", ["foxglove-probe", "garbage"], ("url", "ws://HOST:PORT")),
+        ("foxglove-probe URL without port", ["foxglove-probe", "ws://127.0.0.1"], "url"),
+        ("delay-proxy port too large", [*proxy, "127.0.0.1:99999"], ("--listen", "99999")),
+        ("delay-proxy listen not of this host", [*proxy, "10.255.255.1:1234"],
+         "--listen 10.255.255.1:1234"),
+        ("tls CA missing", [*run, "--tls-ca", str(tmp / "no-ca.pem")], ("--tls-ca", "no-ca.pem")),
+        ("tls cert missing", [*run, "--tls-cert", str(tmp / "no.pem"), "--tls-key", str(a_file)],
+         "--tls-cert"),
+        ("tls key a folder", [*run, "--tls-cert", str(a_file), "--tls-key", str(tmp)], "--tls-key"),
+        ("watch credentials missing", ["watch", "r", "-e", "tcp/127.0.0.1:1", "--credentials",
+                                       str(tmp / "no.cred"), "--for", "2"], "--credentials"),
+        ("cfg value not JSON5", [*run, "--cfg", "transport/link/tx/lease:abc"],
+         ("--cfg transport/link/tx/lease", "expected")),
+        ("router agents without secure", ["router", "--agents", "3", "-l", "tcp/127.0.0.1:0"],
+         "--agents: only with --secure"),
+        ("k8s namespace not a label", ["deploy", "k8s", PAPER, "--namespace", "Bad_NS"],
+         ("--namespace", "RFC 1123")),
+        ("ragged rows, lengths in row order", ["check", _variant(tmp, "ragged", (
+            "A = [[0.0, 1.0], [-1.0, 0.0]]", "A = [[0.0, 1.0], [-1.0]]"))], ("system.A", "[2, 1]")),
+    ]
+
+
 def _cases(tmp: Path, live_port: int, full_port: int = 0
            ) -> list[tuple[str, list[str], str | tuple[str, ...]]]:
     """(case, argv after 'etcnet', what the line must name: a string or all of a tuple)."""
@@ -123,7 +154,7 @@ def _cases(tmp: Path, live_port: int, full_port: int = 0
     held.mkdir(exist_ok=True)
     for name in ("trajectories.csv", "errors.csv", "events.csv", "summary.json"):
         (held / name).write_text("x")
-    return [*_scenario_cases(tmp), *_rule_cases(tmp, run),
+    return [*_scenario_cases(tmp), *_rule_cases(tmp, run), *_trial_cases(tmp, run, a_file),
         ("simulate --out a folder that holds files", ["simulate", PAPER, "--out", str(held)],
          ("--out", "--overwrite")),
         ("compare a simulate --out folder", ["compare", str(held), str(held)],
@@ -253,7 +284,8 @@ def test_bad_input_is_one_line_naming_it_exit_2(case, tmp_path, live_supervisor,
                          text=True, timeout=LIMITS.command)
     err = res.stderr.strip()
     assert res.returncode == 2, (res.returncode, err, res.stdout[-500:])
-    assert "\n" not in err and "Traceback" not in err, err
+    # Zenoh's escaped newlines too ("\\n" printed as two characters)
+    assert "\n" not in err and "\\n" not in err and "Traceback" not in err, err
     assert all(n in err for n in ((named,) if isinstance(named, str) else named)), err
     assert _ours() - before - {live_pid} == set(), "processes left running"
     print(f"\n{case}: {err}")
