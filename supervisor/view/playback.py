@@ -40,7 +40,9 @@ def replay(src: Path, out: Path | None = None, overwrite: bool = False, speed: f
     else:
         raise EtcnetError(f"RUN {src}: expected a run folder or its run.mcap, found nothing there")
     base = src if src.is_dir() else src.parent
-    out = fresh_folder(out if out is not None else base / "replay", overwrite)
+    # the default folder is named as what it is: a user who gave no --out did not choose it
+    out = fresh_folder(out if out is not None else base / "replay", overwrite,
+                       "--out" if out is not None else "replay's default folder")
     for name, data in files.items():
         (out / name).write_bytes(data)
     # a folder was read above; an MCAP's attachments are read where they were written

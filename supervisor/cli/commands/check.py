@@ -16,4 +16,8 @@ def run(args: argparse.Namespace) -> int:
     sc = load(args.scenario)
     rep = check(sc)
     print(format_report(sc, rep))
+    if sc.run.delay < 1:
+        # the maths takes it (simulate does); a network cannot deliver within the sending step
+        print("note: run.delay = 0: etcnet simulate runs it, etcnet run refuses it (a network "
+              "run needs run.delay >= 1)")
     return 0 if rep.ok else 2
