@@ -153,7 +153,9 @@ def test_agent_container_killed_comes_back_by_its_restart_policy_and_resumes(eng
 def test_compose_scale_10_runs_ring10_equal_to_the_reference(engine, capsys):
     run_id = "ring10"
     began = time.monotonic()
-    with _running(engine, run_id, "1", "--scale", "agent=10",
+    # scale 0.5 (a 20 ms step), as the Swarm test: at scale 1 ten containers on two shared
+    # cores had late records (30 of them at load 1.9), and a late record changes the events
+    with _running(engine, run_id, "0.5", "--scale", "agent=10",
                   SCENARIO="scenarios/ring10.toml") as (project, states):
         _wait_supervisor(project)
         s, _ = _summary(project, run_id)
@@ -165,7 +167,7 @@ def test_compose_scale_10_runs_ring10_equal_to_the_reference(engine, capsys):
     assert s["agent_status"] == ["complete"] * 10
     assert_equal_to_reference(s, steps=3000)
     with capsys.disabled():
-        print(f"\ncompose --scale agent=10 (ring10, scale 1): up to down {took:.1f} s; events "
+        print(f"\ncompose --scale agent=10 (ring10, scale 0.5): up to down {took:.1f} s; events "
               f"{s['events']} (reference {s['reference']['events']}), late "
               f"{sum(s['late_records'])}, load {open('/proc/loadavg').read().split()[0]}")
 
