@@ -85,11 +85,9 @@ def host(sc: Scenario, opts: RunOptions, h: Hosting, say: Callable[[str], None]
 
 def _undo(out: Path, created: bool) -> None:
     """The folder as it was before the refused run: gone if we made it, else empty again."""
-    if created:
-        shutil.rmtree(out, ignore_errors=True)
-        return
-    for entry in out.iterdir():
-        shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
+    shutil.rmtree(out, ignore_errors=True)
+    if not created:
+        out.mkdir()
 
 
 def _hosted(sc: Scenario, opts: RunOptions, h: Hosting, say: Callable[[str], None], mode: str,

@@ -92,13 +92,14 @@ def write_outputs(r: RunResult, rec: Recorder) -> dict:
     if x is not None:
         net["settle_level"] = SETTLE_LEVEL
         net["settle_time"] = settle_time(consensus_error(x), sc.run.h)
-        net["settle_time_reference"] = settle_time(consensus_error(trace.x), sc.run.h)
-    if x is not None and not complete:
-        # a partial run is held against the reference at the same step, not at T
-        k = net["final_step"]
-        net["reference_at_stop"] = {
-            "step": k, "events": [sum(1 for s in steps_i if s <= k) for steps_i in trace.event_steps],
-            "consensus_error": float(consensus_error(trace.x[: k + 1])[-1])}
+        ref_error = consensus_error(trace.x)
+        net["settle_time_reference"] = settle_time(ref_error, sc.run.h)
+        if not complete:
+            # a partial run is held against the reference at the same step, not at T
+            k = net["final_step"]
+            net["reference_at_stop"] = {
+                "step": k, "events": [sum(1 for s in steps_i if s <= k) for steps_i in trace.event_steps],
+                "consensus_error": float(ref_error[k])}
     write_json(net, folder / "summary.json")
     write_agent_table(net, folder / AGENTS_CSV)
     scenario_copy = folder / SCENARIO_FILE  # what replay and run.mcap re-read
