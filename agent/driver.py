@@ -98,8 +98,13 @@ def _running(rt: AgentRuntime, inbound: Inbound) -> None:
                 take(item)
         elif left > 0:
             time.sleep(left if left < MAX_SLEEP_S else MAX_SLEEP_S)
+        now = monotonic()  # read before the queue: what arrives after it comes after these
         while not q.empty():
             item = q.get_nowait()
             catch_up(item.at)
             take(item)
-        rt.on_time(monotonic())
+        # the boundaries let pass that are due, in one go (one per loop turn, each turn's
+        # next_wake was a third of a quiet agent's CPU at 100 agents); the wake is then
+        # judged again, as it was after each of them
+        if not catch_up(mono=now):
+            rt.on_time(now)

@@ -191,17 +191,20 @@ class AgentRuntime:
             w = min(w, (s // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY)
         return max(w, s + 1)
 
-    def catch_up(self, at: float = 0.0) -> None:
-        """Before an item that arrived at wall time ``at`` (0: now) is taken, the boundaries
-        the driver let pass (:meth:`next_wake`) whose deadline came before it: taken when they
-        were due, they would not have seen it either."""
+    def catch_up(self, at: float = 0.0, mono: float | None = None) -> bool:
+        """Before an item that arrived at wall time ``at`` (0: now, or monotonic ``mono``) is
+        taken, the boundaries the driver let pass (:meth:`next_wake`) whose deadline came before
+        it: taken when they were due, they would not have seen it either. Whether any was."""
         if self.phase is not Phase.RUNNING:
-            return
-        mono = self.clk.monotonic()
-        until = mono - (self.clk.time() - at) if at else mono
+            return False
+        if mono is None:
+            mono = self.clk.monotonic()
+            mono = mono - (self.clk.time() - at) if at else mono
+        s0 = self.core.s
         while (self.phase is Phase.RUNNING and not self.preroll and self.core.s + 1 < self.wake_step
-               and self.due <= until):
+               and self.due <= mono):
             self._step()
+        return self.core.s != s0
 
     def on_time(self, now: float) -> None:
         """Time is ``now`` (monotonic): act on every deadline that has come."""

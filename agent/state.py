@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from array import array
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 from protocol.core import AgentCore
@@ -75,15 +76,16 @@ class AgentState:
     missing_initial: set[int] = field(default_factory=set)
 
 
-class Field:
+class Field(property):
     """A runtime attribute that is a field of its :class:`AgentState` (``rt.core`` is
-    ``rt.state.core``): the runtime reads and writes its state under the same names."""
+    ``rt.state.core``): the runtime reads and writes its state under the same names.
+
+    A property whose getter is an ``attrgetter`` (C code, no Python frame): the runtime reads
+    its fields a dozen times a boundary, and a Python ``__get__`` there was a seventh of an
+    agent's CPU at 100 agents with records flowing (docs/performance.md)."""
 
     def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
-
-    def __get__(self, rt: Any, owner: type | None = None) -> Any:
-        return getattr(rt.state, self.name)
-
-    def __set__(self, rt: Any, value: Any) -> None:
-        setattr(rt.state, self.name, value)
+        def put(rt: Any, value: Any) -> None:
+            setattr(rt.state, name, value)
+        # set once, when the owner class is made: a property's accessors are fixed by __init__
+        property.__init__(self, attrgetter(f"state.{name}"), put)

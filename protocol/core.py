@@ -257,17 +257,23 @@ class AgentCore:
         tracks = {j: self.recv[j] for j in self.weights}
         x, u, plan = self.x, self.u, []
         threshold, degree, scale = self.model.threshold, self.degree, self.noise_scale
-        decide, memory = self.decide, self.memory
+        decide, memory, noisy = self.decide, self.memory, self.sigma > 0
         # plans end on a grid of PLAN_STEPS with a phase per agent: planned (and let pass)
         # at the same steps, N agents woke together to plan, a burst every PLAN_STEPS steps
-        length = 1 if self.sigma > 0 else (self.plan_phase - s - 1) % PLAN_STEPS + 1
+        length = 1 if noisy else (self.plan_phase - s - 1) % PLAN_STEPS + 1
+        # the weights with their tracks in the weights' order (the sum's order), and the first
+        # step past a block: looked up once per block, not per planned step
+        weighted = [(a, tracks[j]) for j, a in self.weights.items()]
+        ends = min([own.end, *(tr.end for tr in tracks.values())])
         for t in range(s + 1, s + 1 + length):
             moved = None
-            if t > own.end or any(t > tr.end for tr in tracks.values()):
+            if t > ends:
                 own = own.following(net) if t > own.end else own
                 tracks = {j: tr.following(net) if t > tr.end else tr for j, tr in tracks.items()}
                 moved = (own, tracks)
-            x = m.plant(x, u, self._draw() if self.sigma > 0 else None, scale)
+                weighted = [(a, tracks[j]) for j, a in self.weights.items()]
+                ends = min([own.end, *(tr.end for tr in tracks.values())])
+            x = m.plant(x, u, self._draw() if noisy else None, scale)
             xhat = own.ahead[t - own.base - 1]
             err, thr = m.error(xhat, x), threshold(t)
             if decide is None:
@@ -277,8 +283,7 @@ class AgentCore:
             if fire:
                 plan.append((x, err, thr, None, moved, memory))
                 break
-            u = m.control(degree, xhat, [(a, tracks[j].ahead[t - tracks[j].base - 1])
-                                         for j, a in self.weights.items()])
+            u = m.control(degree, xhat, [(a, tr.ahead[t - tr.base - 1]) for a, tr in weighted])
             plan.append((x, err, thr, u, moved, memory))
         plan.reverse()
         return plan

@@ -5,15 +5,25 @@ Indices are 0-based here; the paper's agent ``i`` is index ``i - 1``.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.linalg import expm
 
 from protocol.threads import one_blas_thread
 
 
+@lru_cache(maxsize=4096)
+def _others(N: int, i: int) -> np.ndarray:
+    out = np.delete(np.arange(N), i)
+    out.flags.writeable = False  # shared by every caller
+    return out
+
+
 def others(N: int, i: int) -> np.ndarray:
-    """Indices ``p != i`` in ascending order: the block order of ``theta_i``."""
-    return np.delete(np.arange(N), i)
+    """Indices ``p != i`` in ascending order: the block order of ``theta_i`` (read-only, made
+    once per ``(N, i)``: every record received and sent indexes with it)."""
+    return _others(int(N), int(i))
 
 
 def hops(adj: np.ndarray, i: int | None = None) -> np.ndarray:

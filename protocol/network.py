@@ -18,12 +18,11 @@ lists of floats (protocol/stepmaths.py says why).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
-from protocol.matrices import others
 from protocol.stepmaths import uses_floats
 from protocol.threads import one_blas_thread
 
@@ -139,7 +138,9 @@ class NetworkMap:
             return np.array(x, dtype=float)
         X = np.empty((self.N, self.n))
         X[j] = x
-        X[others(self.N, j)] = x - np.reshape(theta, (self.N - 1, self.n))
+        # the blocks p != j in order: those before j, then those after (slices, not an index)
+        diff = np.subtract(x, np.reshape(theta, (self.N - 1, self.n)))
+        X[:j], X[j + 1:] = diff[:j], diff[j:]
         return X.ravel()
 
     def ahead(self, j: int, X: np.ndarray) -> "np.ndarray | list":
@@ -150,7 +151,10 @@ class NetworkMap:
     def theta_of(self, j: int, X: np.ndarray) -> np.ndarray:
         """Agent j's ``theta`` from a network vector: ``X_j - X_p`` over p != j."""
         Xm = X.reshape(self.N, self.n)
-        return (Xm[j] - Xm[others(self.N, j)]).ravel()
+        theta = np.empty((self.N - 1, self.n))
+        np.subtract(Xm[j], Xm[:j], out=theta[:j])
+        np.subtract(Xm[j], Xm[j + 1:], out=theta[j:])
+        return theta.ravel()
 
 
 @dataclass
@@ -181,7 +185,9 @@ class Track:
     def following(self, net: NetworkMap) -> "Track":
         """The track :meth:`at` moves this one to at step ``end + 1`` (the next block), as a
         new track: this one is left as it is (a plan that may be dropped reads ahead)."""
-        nxt = replace(self)
+        # the constructor, not dataclasses.replace (which reads the fields each call): a plan
+        # moves a track this way every K steps
+        nxt = Track(self.j, self.base, self.end, self.X, self.ahead)
         nxt.at(net, self.end + 1)
         return nxt
 

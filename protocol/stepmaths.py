@@ -18,6 +18,8 @@ from typing import Sequence
 
 import numpy as np
 
+from protocol.unrolled import unrolled
+
 # largest state dimension stepped in Python floats (n (n + m) multiply-adds a step: beyond a
 # few states numpy's per-call overhead is the smaller cost)
 SMALL_N = 4
@@ -72,6 +74,14 @@ class FloatStep:
         self.Ad, self.Bd, self.K = Ad.tolist(), Bd.tolist(), K.tolist()
         self.AB = list(zip(self.Ad, self.Bd))
         self.E = None if error_map is None else error_map.tolist()
+        # the same three operations as straight-line code with the matrices inlined
+        # (unrolled.py): the very same products and sums in the same order, a third of the
+        # time of the loops below; these methods stay as their definition
+        fast = unrolled(self.Ad, self.Bd, self.K, self.E is None)
+        if fast is not None:
+            self.plant, self.control = fast["plant"], fast["control"]
+            if "error" in fast:
+                self.error = fast["error"]
 
     @staticmethod
     def vector(v) -> list[float]:

@@ -175,9 +175,15 @@ STATUS_BODIES = {cls.KIND: cls for cls in (Ready, Telemetry, Summary, ClockReply
 CONTROL_BODIES = {cls.KIND: cls for cls in (Handshake, Start, Stop)}
 
 
+_NAMES: dict[type, tuple[str, ...]] = {}  # each body type's field names, read once
+
+
 def data_of(body: Any) -> dict[str, Any]:
     """The wire map of a body: its dataclass fields."""
-    return {fl.name: getattr(body, fl.name) for fl in fields(body)}
+    names = _NAMES.get(type(body))
+    if names is None:
+        names = _NAMES[type(body)] = tuple(fl.name for fl in fields(body))
+    return {name: getattr(body, name) for name in names}
 
 
 def parse(cls: type, data: Any, lim: f.Limits) -> Any:

@@ -37,6 +37,7 @@ class Limits(Protocol):
 # msgpack decodes to exactly these types: ``type(v) is int`` also keeps booleans out, in one
 # test instead of two isinstance calls (every field of every message passes here)
 _REALS = (float, int)
+_REAL_SET, _FLOAT_SET = frozenset(_REALS), frozenset((float,))
 
 
 def integer(lo: int = 0, hi: int | Bound | None = COUNT_MAX) -> Check:
@@ -140,8 +141,11 @@ def vector(size: Bound | None = None, max_size: Bound | None = None, lo: float |
 
     def check(value: Any, lim: Limits, name: str) -> list:
         shaped(value, lim, name)
-        if all(type(v) in _REALS for v in value):
-            out = [float(v) for v in value]
+        # the item types as one set, in C (a generator over 200 items was most of a record's
+        # decode at 100 agents); all floats, as the senders' tolist() gives, are kept as they are
+        kinds = set(map(type, value))
+        if kinds <= _REAL_SET:
+            out = list(value) if kinds <= _FLOAT_SET else [float(v) for v in value]
             if all(map(math.isfinite, out)) and (lo is None or not out or min(out) >= lo):
                 return out
         return one_by_one(value, lim, name)  # raises, naming the item

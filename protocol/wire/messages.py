@@ -167,16 +167,18 @@ def _wire_fields(cls: type) -> set[str]:
 
 # the field names on the wire, per message type (decode checks them for every message)
 WIRE_FIELDS = {cls: _wire_fields(cls) for cls in MESSAGES.values()}
+# the fields of each message type in their order (encode: read once, not per message)
+FIELD_ORDER = {cls: tuple(f.name for f in fields(cls)) for cls in MESSAGES.values()}
 
 
 def encode(msg: Event | Relay | Status | Control | Claim | Grant | RunScenario) -> bytes:
     """The one encoding: a msgpack map with ``v`` and ``type`` first; bodies as kind and data."""
     body = {"v": VERSION, "type": msg.TYPE}
-    for f in fields(msg):
-        if f.name == "body":
+    for name in FIELD_ORDER[type(msg)]:
+        if name == "body":
             body.update(kind=msg.body.KIND, data=data_of(msg.body))
         else:
-            body[f.name] = getattr(msg, f.name)
+            body[name] = getattr(msg, name)
     return msgpack.packb(body, use_bin_type=True)
 
 
