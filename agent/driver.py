@@ -82,11 +82,25 @@ def _running(rt: AgentRuntime, inbound: Inbound) -> None:
 
     When the coming boundaries have nothing to do (:meth:`AgentRuntime.next_wake`), wait on
     the queue for the first that has instead: an arrival wakes it at once, and the boundaries
-    let pass are taken first (``catch_up``), each exactly as at its deadline.
+    let pass are taken first (``catch_up``), each exactly as at its deadline. A record that
+    comes during such a wait is held until the first boundary after its arrival, the one it
+    would have woken the agent for anyway (:meth:`AgentRuntime.deadline_after`), and taken
+    there with everything else: one wake-up a record, not two.
     """
     monotonic, q, take, catch_up = rt.clk.monotonic, inbound.q, rt.take, rt.catch_up
+    held: list = []  # records that came during a wait, in arrival order
+    held_until = 0.0
+
+    def take_held() -> None:
+        for item in held:
+            catch_up(item.at)
+            take(item)
+        held.clear()
+
     while rt.phase is Phase.RUNNING:
         due, wake = rt.next_deadline(), rt.next_wake()
+        if held and held_until < wake:
+            wake = held_until
         left = wake - monotonic()
         if left > 0 and wake > due:
             try:  # a stop (message or signal: its handler puts on the queue) wakes it at once
@@ -94,11 +108,18 @@ def _running(rt: AgentRuntime, inbound: Inbound) -> None:
             except queue.Empty:
                 pass
             else:
+                if item.tag == "event":
+                    if not held:
+                        held_until = rt.deadline_after(item.at)
+                    held.append(item)
+                    continue
+                take_held()  # anything else is taken at once, after the records before it
                 catch_up(item.at)
                 take(item)
         elif left > 0:
             time.sleep(left if left < MAX_SLEEP_S else MAX_SLEEP_S)
         now = monotonic()  # read before the queue: what arrives after it comes after these
+        take_held()
         while not q.empty():
             item = q.get_nowait()
             catch_up(item.at)
@@ -108,3 +129,4 @@ def _running(rt: AgentRuntime, inbound: Inbound) -> None:
         # judged again, as it was after each of them
         if not catch_up(mono=now):
             rt.on_time(now)
+    take_held()

@@ -41,6 +41,16 @@ Connect = Callable[[Callable[..., None], Callable[[], bytes], list[int]], Any]
 # redraws (10 a second of 100 agents' telemetry costs a fifth of a run's CPU: encoding,
 # both Zenoh ends, the supervisor's decoding and its log)
 TELEMETRY_PERIOD_S = 0.2
+# ... and at most this many samples a second from the whole run: beyond 40 agents the period
+# grows with N (0.5 s at 100 agents). At 100 agents with records flowing a sample cost its agent
+# about 240 us of CPU and the supervisor's decode and log as much again (docs/performance.md)
+TELEMETRY_RATE_MAX = 200.0
+
+
+def telemetry_period(N: int) -> float:
+    """Wall seconds between two telemetry samples of one agent in a run of N agents."""
+    return max(TELEMETRY_PERIOD_S, N / TELEMETRY_RATE_MAX)
+
 # a stop's reason (supervisor/run/network_run.py _stop) as an agent's log says it
 STOP_WHY = {"refused": "start refused (its log.txt says why: a clock off, another scenario, "
                        "rule or init)", "interrupted": "interrupted (a signal to the supervisor)",
@@ -206,6 +216,15 @@ class AgentRuntime:
             self._step()
         return self.core.s != s0
 
+    def deadline_after(self, at: float) -> float:
+        """Monotonic instant of the first boundary whose deadline comes after wall time ``at``:
+        the boundary at which :meth:`catch_up` for an item that arrived at ``at`` stops."""
+        until = self.clk.monotonic() - (self.clk.time() - at)
+        due, step = self.due, self.clock.step_wall
+        if due is None or due > until:
+            return until if due is None else due
+        return due + (math.floor((until - due) / step) + 1) * step
+
     def on_time(self, now: float) -> None:
         """Time is ``now`` (monotonic): act on every deadline that has come."""
         gone = self.gone
@@ -306,7 +325,7 @@ class AgentRuntime:
     def _run(self) -> None:
         self.clock = clock = RealTimeClock(self.t0, self.sc.run.h, self.scale, self.opts.clock_offset,
                                            wall=self.clk.time, **self.clock_before)
-        per_period = TELEMETRY_PERIOD_S / clock.step_wall  # inf for a scale near 1e308
+        per_period = telemetry_period(self.model.N) / clock.step_wall  # inf for a scale near 1e308
         self.telemetry_every = every = max(self.opts.telemetry_every, math.ceil(per_period - 1e-9)
                                            if math.isfinite(per_period) else self.sc.run.steps)
         self.telemetry_lag = telemetry_lag(self.id, self.model.N, every)
