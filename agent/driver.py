@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import gc
 import queue
+import sys
 import time
 
 from agent.inbound import Inbound
@@ -28,6 +29,8 @@ from transport import sched
 MAX_SLEEP_S = 0.05
 # a wait on the queue is woken by whatever arrives; the bound is only a guard
 MAX_WAIT_S = 1.0
+# the GIL's switch interval in the real-time phase (Python's default is 5 ms)
+SWITCH_INTERVAL_S = 0.0005
 
 
 def drive(rt: AgentRuntime, inbound: Inbound, rt_priority: int = 0) -> None:
@@ -70,9 +73,15 @@ def _realtime(rt: AgentRuntime, inbound: Inbound, rt_priority: int) -> None:
     if rt_priority:
         sched.realtime(rt_priority)
         rt.say(f"real-time phase under SCHED_FIFO at priority {rt_priority}")
+    # a record's callback needs the GIL to stamp and queue it: while the main thread plans or
+    # catches up (up to a millisecond or two), it would wait up to the default 5 ms switch
+    # interval, more than the window of a step at scale 4 (docs/performance.md)
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     try:
         _running(rt, inbound)
     finally:
+        sys.setswitchinterval(interval)
         if rt_priority:
             sched.ordinary()
 
