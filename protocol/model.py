@@ -40,7 +40,7 @@ def prebuild(scenario: Scenario) -> None:
     key = fingerprint(scenario)
     if key not in _PREBUILT:
         _PREBUILT[key] = model = Model(scenario)
-        model.net.warm(range(model.N))  # shared by every agent forked after this
+        model.net.warm(range(model.N), every_power=True)  # shared by every agent forked after this
 
 
 class Model:

@@ -30,6 +30,8 @@ from protocol.threads import one_blas_thread
 # an agent only its own and its in-neighbours')
 AHEAD_BUDGET = 160 * 2**20
 AHEAD_MAX = 64
+# bytes of the map's powers made ahead of a run (NetworkMap.warm)
+POWERS_BUDGET = 64 * 2**20
 
 
 def ahead_steps(N: int, size: int, n: int, steps: int, readers: float,
@@ -83,6 +85,7 @@ class NetworkMap:
         self.floats = uses_floats(self.n, self.with_theta)
         readers = 1.0 if lap is None else 1.0 + np.count_nonzero(lap - np.diag(np.diag(lap))) / self.N
         self.K = ahead_steps(self.N, self.size, self.n, steps, readers)
+        self.steps = steps
         self._powers = [self.F]
         self._rows: dict[int, np.ndarray] = {}
 
@@ -106,14 +109,24 @@ class NetworkMap:
             m += 1
         return X
 
-    def warm(self, js) -> None:
+    def warm(self, js, every_power: bool = False) -> None:
         """Compute now what the steps will read: ``F^K`` (a block's advance) and the
         look-ahead rows of agents ``js``; otherwise the first block boundary of a run pays a
-        squaring of the network map, in every agent at nearly the same step."""
+        squaring of the network map, in every agent at nearly the same step.
+
+        ``every_power``: also every ``F^(2^m)`` up to the run's length, within
+        :data:`POWERS_BUDGET` (the fork server, once for all its agents): ``thetahat_i`` is
+        advanced over the steps since its last touch, which can be hundreds, and a squaring
+        made during the run (an (N n)^3 product, milliseconds at N = 100) is a missed step."""
         if self.with_theta:
             self.power(self.K.bit_length() - 1)
             for j in js:
                 self.rows(j)
+            if every_power:
+                top = max(1, self.steps).bit_length() - 1
+                while len(self._powers) <= top and \
+                        (len(self._powers) + 1) * self.F.nbytes <= POWERS_BUDGET:
+                    self.power(len(self._powers))
 
     # ---- look-ahead ---------------------------------------------------------------
     def slot(self, j: int) -> slice:
