@@ -125,7 +125,9 @@ def test_watch_a_secure_run_from_a_fifth_host(testbed5, tmp_path):
     assert_equal_to_reference(s)  # the watcher changed nothing
     seen = (tmp_path / "watch.log").read_text().splitlines()
     dash = [line for line in seen if line.startswith("t=")]
-    assert "err@20.00" in dash[-1] and "alive 6/6" in dash[-1], seen[-5:]
+    # every agent seen alive while it ran; the last line, drawn once every summary is in, may
+    # come after the supervisor's stop has let some agents go (their tokens with them)
+    assert "err@20.00" in dash[-1] and any("alive 6/6" in line for line in dash), seen[-5:]
     assert f"events {s['events_total']} " in dash[-1]
     # it may join after the t = 0 records (it starts with the router), never after the start
     records, rest = seen[-1].removeprefix("watch: ").split(" records, ")

@@ -89,8 +89,8 @@ class Boundaries:
 
     next_wake = next_deadline
 
-    def catch_up(self, at: float = 0.0) -> None:
-        pass
+    def catch_up(self, at: float = 0.0, mono: float | None = None) -> bool:
+        return False  # no boundary is ever let pass here
 
     def take(self, item) -> None:
         pass
