@@ -220,10 +220,10 @@ class AgentRuntime:
         """Monotonic instant of the first boundary whose deadline comes after wall time ``at``:
         the boundary at which :meth:`catch_up` for an item that arrived at ``at`` stops."""
         until = self.clk.monotonic() - (self.clk.time() - at)
-        due, step = self.due, self.clock.step_wall
+        due = self.due
         if due is None or due > until:
             return until if due is None else due
-        return due + (math.floor((until - due) / step) + 1) * step
+        return due + (math.floor((until - due) / self.clock.step_wall) + 1) * self.clock.step_wall
 
     def on_time(self, now: float) -> None:
         """Time is ``now`` (monotonic): act on every deadline that has come."""

@@ -261,18 +261,19 @@ class AgentCore:
         # plans end on a grid of PLAN_STEPS with a phase per agent: planned (and let pass)
         # at the same steps, N agents woke together to plan, a burst every PLAN_STEPS steps
         length = 1 if noisy else (self.plan_phase - s - 1) % PLAN_STEPS + 1
-        # the weights with their tracks in the weights' order (the sum's order), and the first
-        # step past a block: looked up once per block, not per planned step
-        weighted = [(a, tracks[j]) for j, a in self.weights.items()]
-        ends = min([own.end, *(tr.end for tr in tracks.values())])
+        def blocks(own, tracks) -> tuple[list, int]:
+            # the weights with their tracks in the weights' order (the sum's order), and the
+            # last step of the blocks: looked up once per block, not per planned step
+            return ([(a, tracks[j]) for j, a in self.weights.items()],
+                    min([own.end, *(tr.end for tr in tracks.values())]))
+        weighted, ends = blocks(own, tracks)
         for t in range(s + 1, s + 1 + length):
             moved = None
             if t > ends:
                 own = own.following(net) if t > own.end else own
                 tracks = {j: tr.following(net) if t > tr.end else tr for j, tr in tracks.items()}
                 moved = (own, tracks)
-                weighted = [(a, tracks[j]) for j, a in self.weights.items()]
-                ends = min([own.end, *(tr.end for tr in tracks.values())])
+                weighted, ends = blocks(own, tracks)
             x = m.plant(x, u, self._draw() if noisy else None, scale)
             xhat = own.ahead[t - own.base - 1]
             err, thr = m.error(xhat, x), threshold(t)

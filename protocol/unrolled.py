@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import struct
+from functools import lru_cache
 from typing import Callable, Sequence
 
 # entries of the matrices, inlined: a repr that does not read back to the very same double
@@ -35,7 +36,13 @@ def _row_sum(coeffs: Sequence[str], names: Sequence[str]) -> str:
 
 def unrolled(Ad: list, Bd: list, K: list, plain_error: bool) -> dict[str, Callable] | None:
     """``plant``, ``control`` and (when the trigger error is plain) ``error`` for these matrices
-    (rows of floats), or None if an entry cannot be inlined exactly."""
+    (rows of floats), or None if an entry cannot be inlined exactly. Compiled once per set of
+    matrices (the reference makes one step per agent, all of the same model)."""
+    return _compiled(*(tuple(map(tuple, M)) for M in (Ad, Bd, K)), plain_error)
+
+
+@lru_cache(maxsize=64)
+def _compiled(Ad: tuple, Bd: tuple, K: tuple, plain_error: bool) -> dict[str, Callable] | None:
     lit = [[_literal(v) for v in row] for M in (Ad, Bd, K) for row in M]
     if any(v is None for row in lit for v in row):
         return None
