@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# steps between checkpoints (one is also written at every own event, before it is sent)
+# steps between checkpoints, each agent at its own phase (agent/runtime.py checkpoint_phase;
+# one is also written after each own record is sent)
 CHECKPOINT_EVERY = 20
 # a restored agent publishes once the router has told its fresh session who subscribes, or
 # after this long anyway

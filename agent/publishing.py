@@ -23,14 +23,17 @@ class Publisher:
     wall : callable
         Wall-clock time of each record's publication (the latency bench reads it).
     before_record : callable
-        Called after a record is logged and before it is sent (the checkpoint: a restarted
-        agent must never reuse a sequence number).
+        ``before_record(seq, payload)``: called after a record is logged and before it is sent
+        (noted on disk: a restarted agent must never reuse a sequence number).
+    after_record : callable
+        Called once the record is handed to the transport (the checkpoint, which need not
+        delay the record).
     """
 
     def __init__(self, link: Any, run: str, agent: int, wall: Callable[[], float],
-                 before_record: Callable[[], None]) -> None:
+                 before_record: Callable[[int, bytes], None], after_record: Callable[[], None]) -> None:
         self.link, self.run, self.id, self.wall = link, run, agent, wall
-        self.before_record = before_record
+        self.before_record, self.after_record = before_record, after_record
         self.sent = {"events": 0, "event_bytes": 0, "handshake": 0, "handshake_bytes": 0}
         self.sent_log = SentLog()
         self.pub_wall: list[float] = []
@@ -39,11 +42,12 @@ class Publisher:
     def record(self, rec: Record) -> None:
         payload = encode(Event.of(self.run, rec))
         self.sent_log.add(rec.seq, payload)
-        self.before_record()
+        self.before_record(rec.seq, payload)
         self.pub_wall.append(self.wall())  # the instant it is handed to the transport
         self.link.publish("event", payload)
         self.sent["events"] += 1
         self.sent["event_bytes"] += len(payload)
+        self.after_record()
 
     def relay(self, msg: HandshakeMsg) -> None:
         payload = encode(Relay.of(self.run, msg))

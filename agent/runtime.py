@@ -68,6 +68,16 @@ PHASE_SPREAD = 0.25
 PREROLL_STEPS = 5
 
 
+def checkpoint_phase(agent: int, N: int) -> int:
+    """The step of each :data:`CHECKPOINT_EVERY` at which agent ``agent`` checkpoints.
+
+    Spread by id, as the telemetry: checkpointing at the same boundary, ten agents pickled
+    about 1 ms each at once on two cores, every 20 steps, and the records of those boundaries
+    took 16-29 ms to be stamped at their receivers (late at scale 0.5; docs/performance.md).
+    """
+    return (agent - 1) * CHECKPOINT_EVERY // N
+
+
 def telemetry_lag(agent: int, N: int, every: int) -> int:
     """Steps after each telemetry step at which agent ``agent`` sends its sample of it.
 
@@ -123,6 +133,8 @@ class AgentRuntime:
         ckpt = None if opts.checkpoint_dir is None else checkpoint.Writer(
             checkpoint.path_for(Path(opts.checkpoint_dir), self.id))
         self.S = scenario.run.steps
+        self.ckpt_phase = checkpoint_phase(self.id, scenario.N)
+        self.ckpt_owed: int | None = None  # the step since which a checkpoint is owed
         self.telemetry_every = opts.telemetry_every
         self.telemetry_lag = 0
         self.preroll = 0  # boundaries still to rehearse on ``twin`` before the first
@@ -138,7 +150,8 @@ class AgentRuntime:
         self.link = connect(put, self._clock_reply, self.neighbours)
         self.state = AgentState(
             self.id, self.run, model, self.S, core, inbox, Logbook(self.S, core),
-            Publisher(self.link, self.run, self.id, clock.time, self._checkpoint_before_send),
+            Publisher(self.link, self.run, self.id, clock.time, self._note_before_send,
+                      self._checkpoint_after_send),
             Refetcher(lambda j, first: self.link.fetch(j, first), clock.monotonic),
             Watch(self.neighbours, clock.monotonic), ckpt,
             missing_initial=set(self.neighbours))
@@ -198,7 +211,8 @@ class AgentRuntime:
         sample = max(every, ((s - lag) // every + 1) * every) + lag  # step 0 has no sample
         w = min(w, sample, self.S + 1)
         if self.ckpt is not None:
-            w = min(w, (s // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY)
+            w = min(w, s + 1 if self.ckpt_owed is not None else
+                    s + CHECKPOINT_EVERY - (s - self.ckpt_phase) % CHECKPOINT_EVERY)
         return max(w, s + 1)
 
     def catch_up(self, at: float = 0.0, mono: float | None = None) -> bool:
@@ -365,10 +379,22 @@ class AgentRuntime:
         if rec is not None:
             self.out.record(rec)
         self.book.step(core)
-        if self.ckpt is not None and core.s % CHECKPOINT_EVERY == 0:
-            restore.snapshot(self.state, now=False)
+        if self.ckpt is not None:
+            self._checkpoint(sent=rec is not None)
         self._telemetry(core.s - self.telemetry_lag)
         self._next_boundary(mono, wall)
+
+    def _checkpoint(self, sent: bool) -> None:
+        """Every :data:`CHECKPOINT_EVERY` steps at this agent's phase, and once after each
+        record sent; not at a boundary that sent a record, unless it is a period overdue: a
+        pickle right after the publish delayed that record's way out by as much (about 1 ms; at
+        scale 4 the median transit went from 1.0 to 2.1 ms, docs/performance.md)."""
+        s = self.core.s
+        if self.ckpt_owed is None and (s - self.ckpt_phase) % CHECKPOINT_EVERY == 0:
+            self.ckpt_owed = s
+        if self.ckpt_owed is not None and (not sent or s - self.ckpt_owed >= CHECKPOINT_EVERY):
+            self.ckpt_owed = None
+            restore.snapshot(self.state)
 
     def _rehearse(self, mono: float, wall: float) -> None:
         """A boundary before the first: the twin steps (nothing is sent, nothing counted)."""
@@ -502,10 +528,14 @@ class AgentRuntime:
         return encode(Status(self.run, self.id, ClockReply(self.now(), socket.gethostname(),
                                                            os.getpid())))
 
-    def _checkpoint_before_send(self) -> None:
+    def _note_before_send(self, seq: int, payload: bytes) -> None:
         if self.ckpt is not None and self.t0:
             # on disk before it is sent: a restarted agent must never reuse its sequence number
-            restore.snapshot(self.state, now=True)
+            self.ckpt.sending(self.run, seq, payload)
+
+    def _checkpoint_after_send(self) -> None:
+        if self.ckpt is not None and self.t0 and self.ckpt_owed is None:
+            self.ckpt_owed = self.core.s  # the state with the record sent, at the next boundary
 
     def _refetch(self) -> None:
         # sequence numbers known lost, by in-neighbour (most steps: every set empty)

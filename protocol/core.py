@@ -328,8 +328,11 @@ class AgentCore:
 
     # ---- crash and rejoin ------------------------------------------------------
     def state(self) -> dict:
-        """Everything needed to resume this core (the model is rebuilt from the scenario)."""
-        return {k: v for k, v in vars(self).items() if k not in _REBUILT}
+        """Everything needed to resume this core (the model is rebuilt from the scenario); the
+        generator as its state (a tenth of the pickle as a ``Generator``)."""
+        st = {k: v for k, v in vars(self).items() if k not in _REBUILT}
+        st["rng"] = self.rng.bit_generator.state
+        return st
 
     @classmethod
     def restore(cls, model: Model, agent_id: int, state: dict) -> "AgentCore":
@@ -337,7 +340,9 @@ class AgentCore:
         core = cls(model, agent_id, history=state["H"])
         if state["id"] != agent_id:
             raise ValueError(f"checkpoint: expected agent {agent_id}, found agent {state['id']}")
-        vars(core).update(state)
+        st = dict(state)
+        core.rng.bit_generator.state = st.pop("rng")
+        vars(core).update(st)
         return core
 
     def coast(self, steps: int) -> None:

@@ -38,8 +38,11 @@ class Restarter:
         done = sum(1 for r in self.fleet.restarts if r.agent == agent)
         if self.fleet.lives[agent].summary is not None or done >= MAX_RESTARTS:
             return
-        if not (self.folder / keys.checkpoint_file(agent)).exists():
-            return  # died before its first checkpoint: nothing to resume
+        slot = self.folder / keys.checkpoint_file(agent)
+        if not slot.exists() or slot.stat().st_size == 0:
+            # died before its first checkpoint (its writer makes the files empty at its start,
+            # and writes the first checkpoint to this one): nothing to resume
+            return
         proc = self.launcher.respawn(agent, self.argv_for(agent) + ["--restore"])
         r = self.fleet.restarting(agent)
         self.rec.log(f"AGENT RESTARTED: agent {agent}, pid {proc.pid}, "

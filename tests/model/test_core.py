@@ -189,19 +189,25 @@ def test_zero_input_needs_no_handshake(paper):
     assert summary["consensus_error_final"] < 1e-2
 
 
-def test_restored_core_continues_exactly_and_coasts_open_loop(paper):
+# the disturbed example draws noise: the generator is checkpointed as its state
+@pytest.mark.parametrize("name", ["paper", "disturbed"])
+def test_restored_core_continues_exactly_and_coasts_open_loop(name):
     import pickle
 
+    paper = load(SCENARIOS / f"{name}.toml")
     me = _receiver(paper)
     _run([me], 150)
     back = AgentCore.restore(me.model, me.id, pickle.loads(pickle.dumps(me.state())))
     _run([me, back], 100)
     np.testing.assert_array_equal(back.x, me.x)
     np.testing.assert_array_equal(back.theta, me.theta)
+    np.testing.assert_array_equal(np.array(back.hist_x), np.array(me.hist_x))
+    assert back.rng.standard_normal() == me.rng.standard_normal()
     assert back.counters.event_steps == me.counters.event_steps
     x, s, seq = back.x.copy(), back.s, back.seq
     back.coast(40)
-    np.testing.assert_allclose(back.x, np.linalg.matrix_power(back.model.Ad, 40) @ x, rtol=1e-12)
+    if back.sigma == 0:  # open loop, and no disturbance
+        np.testing.assert_allclose(back.x, np.linalg.matrix_power(back.model.Ad, 40) @ x, rtol=1e-12)
     assert back.s == s + 40 and back.seq == seq
     rec = back.fresh_record()
     assert (rec.seq, rec.step) == (seq + 1, s + 40) and back.error_norm >= 0

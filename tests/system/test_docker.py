@@ -14,6 +14,7 @@ from contextlib import contextmanager
 
 import pytest
 
+from agent import checkpoint
 from protocol.reference import simulate
 from protocol.scenario import load
 from tests.lib.runs import REPO, SCENARIOS, assert_equal_to_reference, telemetry_past, wait_for
@@ -122,7 +123,7 @@ def test_agent_container_killed_comes_back_by_its_restart_policy_and_resumes(eng
         wait_for(lambda: project.volume("runs").joinpath(run_id).is_dir(), 120, "the run folder")
         folder = project.volume("runs") / run_id
         wait_for(telemetry_past(folder, 1000, agent=5), 120, "agent 5 past step 1000")
-        assert (project.volume("checkpoints") / "agent5.ckpt").exists()
+        assert checkpoint.load(project.volume("checkpoints") / "agent5.ckpt", 5, run_id)["core"]
         victim = project.holder(5)
         # a crash, not a stop: 'docker kill' marks a container stopped by hand, and Docker never
         # restarts those; SIGKILL to its process from the host is a crash its policy answers

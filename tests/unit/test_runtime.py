@@ -11,6 +11,7 @@ import pytest
 
 from devkit.memnet import Idle, MemoryNet
 from agent.phase import Phase
+from agent.runtime import checkpoint_phase
 from protocol.wire import keys
 from protocol.wire.bodies import Handshake, Start, Stop, Summary
 from protocol.fingerprint import fingerprint
@@ -307,29 +308,49 @@ def test_restore_from_a_checkpoint_resumes_where_it_was(paper, tmp_path):
     sc = paper.replace(run={"T": 4.0}).with_rule("zero-input")  # events from step 200 on
     net = _net(sc, checkpoint_dir=str(tmp_path))
     _start(net)
-    net.run(net.when(lambda rt: rt.core.s >= 300))  # a periodic checkpoint at step 300
+    at = 300 + checkpoint_phase(3, sc.N)  # agent 3's periodic checkpoints: its own phase
+    assert at % 20 != 0  # not all agents at the same boundary
+    net.run(net.when(lambda rt: rt.core.s >= at))
     old = net.remove(3)  # agent 3 crashes
     old.ckpt.flush()     # its writer thread's last checkpoint is on disk
     before = old.core.state()
     new = net.add(3, restore=True)  # started again at once from the file
-    assert new.phase is Phase.RUNNING and new.core.s == 300
+    assert new.phase is Phase.RUNNING and new.core.s == at
     # the plant and what it holds of its neighbours as they were; one fresh record since
     for key in ("x", "recv_seq", "s", "hist_x"):
         assert np.array_equal(new.core.state()[key], before[key]), key
-    assert new.core.seq == before["seq"] + 1 and new.core.counters.event_steps[-1] == 300
+    assert new.core.seq == before["seq"] + 1 and new.core.counters.event_steps[-1] == at
     assert np.array_equal(new.book.x_log, old.book.x_log)
     # it asked each in-neighbour for what came after the last record it had
     assert sorted(net.links[3].fetches) == sorted(
         (j, old.inbox.last_seq.get(j, -1) + 1) for j in new.neighbours)
     net.run()
     got = _summaries(net)
-    assert got[3].restarts[0]["checkpoint_step"] == 300 and got[3].restarts[0]["resumed_step"] == 300
+    assert got[3].restarts[0]["checkpoint_step"] == at and got[3].restarts[0]["resumed_step"] == at
     assert all(s.step == sc.run.steps for s in got.values())
     with one_blas_thread():
         _, trace = Reference(sc).run()
     # up to the crash, the reference's events
-    before_crash = [s for s in trace.event_steps[2] if s < 300]
-    assert before_crash and [s for s in got[3].event_steps if s < 300] == before_crash
+    before_crash = [s for s in trace.event_steps[2] if s < at]
+    assert before_crash and [s for s in got[3].event_steps if s < at] == before_crash
+
+
+def test_restored_after_dying_between_a_send_and_its_checkpoint_it_never_reuses_the_number(
+        paper, tmp_path):
+    sc = paper.replace(run={"T": 4.0}).with_rule("zero-input")
+    net = _net(sc, checkpoint_dir=str(tmp_path))
+    _start(net)
+    net.run(net.when(lambda rt: rt.core.s >= 300))
+    old = net.remove(3)
+    old.ckpt.flush()
+    seq = old.core.seq
+    # the next record noted and sent, the agent killed before the checkpoint after it
+    old.ckpt.sending(old.run, seq + 1, b"the record sent")
+    new = net.add(3, restore=True)
+    assert new.core.seq == seq + 2  # its fresh record comes after the one sent
+    assert new.out.sent_log.since(seq + 1)[0] == b"the record sent"  # a refetch gets it
+    net.run()
+    assert all(s.step == sc.run.steps for s in _summaries(net).values())
 
 
 def test_a_scenario_mismatch_answers_ready_with_its_hash_and_goes_no_further(paper):
