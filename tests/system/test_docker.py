@@ -190,6 +190,12 @@ def test_swarm_stack_on_a_single_node_equals_the_reference_and_leaves_nothing(en
         code = int(docker("wait", sup, timeout=300))
         assert code == 0, stack.logs("supervisor")[-3000:]
         folder = stack.volume("runs") / run_id
+        # seen once in a suite: exit 0 and no summary where the test looked; say what was there
+        assert (folder / "summary.json").exists(), (
+            f"no {folder}/summary.json; the volume holds "
+            f"{sorted(str(p.relative_to(folder.parent)) for p in folder.parent.rglob('*'))[:30]}; "
+            f"supervisor containers {stack.containers('supervisor')}; its log:\n"
+            + stack.logs("supervisor")[-3000:])
         s = json.loads((folder / "summary.json").read_text())
         agents = stack.logs("agent")
         for c in stack.containers():  # router and agents end by themselves
