@@ -112,9 +112,10 @@ class Slots:
 
     def write(self, version: int, blob: bytes) -> None:
         k = self.version_of.index(min(self.version_of))
-        # one write of header and blob; a longer earlier one's tail is past the length
-        data = HEADER.pack(MAGIC, version, len(blob), zlib.crc32(blob)) + blob
-        if os.pwrite(self.fds[k], data, 0) != len(data):
+        # one write of header and blob (not copied into one buffer); a longer earlier one's
+        # tail is past the length
+        head = HEADER.pack(MAGIC, version, len(blob), zlib.crc32(blob))
+        if os.pwritev(self.fds[k], [head, blob], 0) != len(head) + len(blob):
             raise OSError(f"checkpoint {self.path}: short write to slot {k}")
         self.version_of[k] = version
 

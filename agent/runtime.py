@@ -28,7 +28,7 @@ from agent.refetch import Refetcher
 from agent.state import AgentState, Field, Logbook
 from agent.presence import Watch
 from protocol.wire.bodies import ClockReply, Ready
-from protocol.core import AgentCore
+from protocol.core import AgentCore, spread
 from protocol.handshake import Handshake, handshake_rounds
 from protocol.wire.messages import Control, Expect, Inbox, Relay, Status, encode
 from protocol.model import Model
@@ -75,7 +75,7 @@ def checkpoint_phase(agent: int, N: int) -> int:
     about 1 ms each at once on two cores, every 20 steps, and the records of those boundaries
     took 16-29 ms to be stamped at their receivers (late at scale 0.5; docs/performance.md).
     """
-    return (agent - 1) * CHECKPOINT_EVERY // N
+    return spread(agent - 1, N, CHECKPOINT_EVERY)
 
 
 def telemetry_lag(agent: int, N: int, every: int) -> int:
@@ -86,7 +86,7 @@ def telemetry_lag(agent: int, N: int, every: int) -> int:
     N = 100 it made the telemetry steps the overrun steps); spread by id over the period, the
     samples of one step still all arrive within a period.
     """
-    return (agent - 1) * every // N
+    return spread(agent - 1, N, every)
 
 
 def phase_offset(agent: int, N: int) -> float:

@@ -65,7 +65,7 @@ def line(name: str, summaries: list[dict]) -> str:
     text = f"{name:<34} late {late:>3}, overruns {sum(s['overruns'] for s in summaries):>3}"
     times = np.concatenate([s["checkpoint_s"] for s in summaries]) * 1e3
     if times.size:
-        text += (f"; {times.size} checkpoints, write ms median {np.median(times):.3f}, "
+        text += (f"; {times.size} checkpoints, ms in the loop median {np.median(times):.3f}, "
                  f"p99 {np.percentile(times, 99):.3f}, max {times.max():.3f}")
     return text
 

@@ -26,6 +26,15 @@ NOISE_BATCH = 256
 # steps): the runtime lets pass the boundaries it knows (agent/runtime.py next_wake); a record
 # applied drops the rest of a plan
 PLAN_STEPS = 32
+
+
+def spread(k: int, N: int, period: int) -> int:
+    """The step of each ``period`` at which agent index ``k`` (0-based) of N does a periodic
+    task: spread evenly by index, so that N agents do not all do it at one boundary (a plan,
+    a telemetry sample, a checkpoint)."""
+    return k * period // N
+
+
 # rebuilt from the scenario on restore, not checkpointed
 _REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others",
             "plan",  # the plan: planned again from the state
@@ -129,7 +138,7 @@ class AgentCore:
         self.pending: list[Record] = []
         self.counters = Counters()
         self.plan: list = []  # the next quiet steps (_plan), last first
-        self.plan_phase = self.k * PLAN_STEPS // model.N
+        self.plan_phase = spread(self.k, model.N, PLAN_STEPS)
         self.error_norm = 0.0
         self.threshold = model.threshold(0)
 
