@@ -38,6 +38,18 @@ def docker(*args: str, timeout: float = 120, check: bool = True) -> str:
     return done.stdout.strip()
 
 
+def exit_code(container: str, timeout: float) -> int:
+    """Exit code of ``container`` once it has run and exited.
+
+    ``docker wait`` alone returns 0 at once for a container that is created and not yet
+    started (measured on this engine: "not running" is its condition); a Swarm task's container
+    is listed from its creation, so the wait starts once the container has started.
+    """
+    wait_for(lambda: docker("inspect", "-f", "{{.State.StartedAt}}", container)
+             != "0001-01-01T00:00:00Z", timeout, f"container {container} to start", poll=0.1)
+    return int(docker("wait", container, timeout=timeout))
+
+
 def docker_processes() -> set[tuple[int, str]]:
     """(pid, command) of every process of Docker's or of one of our containers on this host."""
     found = set()
@@ -179,8 +191,8 @@ class Project:
         return Path(docker("volume", "inspect", "-f", "{{.Mountpoint}}", f"{self.name}_{name}"))
 
     def wait(self, container: str, timeout: float) -> int:
-        """Exit code of ``container`` once it has exited (``docker wait``)."""
-        return int(docker("wait", container, timeout=timeout))
+        """Exit code of ``container`` once it has run and exited."""
+        return exit_code(container, timeout)
 
     def logs(self) -> str:
         return self.compose("logs", "--no-color")

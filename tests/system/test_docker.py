@@ -18,7 +18,8 @@ from agent import checkpoint
 from protocol.reference import simulate
 from protocol.scenario import load
 from tests.lib.runs import REPO, SCENARIOS, assert_equal_to_reference, telemetry_past, wait_for
-from tests.lib.dockerenv import Docker, DockerUnavailable, Project, Stack, Swarm, docker, docker_processes
+from tests.lib.dockerenv import (Docker, DockerUnavailable, Project, Stack, Swarm, docker,
+                                  docker_processes, exit_code)
 from transport.config import free_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.docker]
@@ -187,10 +188,9 @@ def test_swarm_stack_on_a_single_node_equals_the_reference_and_leaves_nothing(en
     try:
         stack.deploy()
         sup = wait_for(lambda: stack.containers("supervisor"), 120, "the supervisor's task")[0]
-        code = int(docker("wait", sup, timeout=300))
+        code = exit_code(sup, timeout=300)
         assert code == 0, stack.logs("supervisor")[-3000:]
         folder = stack.volume("runs") / run_id
-        # seen once in a suite: exit 0 and no summary where the test looked; say what was there
         assert (folder / "summary.json").exists(), (
             f"no {folder}/summary.json; the volume holds "
             f"{sorted(str(p.relative_to(folder.parent)) for p in folder.parent.rglob('*'))[:30]}; "
@@ -199,7 +199,7 @@ def test_swarm_stack_on_a_single_node_equals_the_reference_and_leaves_nothing(en
         s = json.loads((folder / "summary.json").read_text())
         agents = stack.logs("agent")
         for c in stack.containers():  # router and agents end by themselves
-            assert int(docker("wait", c, timeout=60)) == 0, c
+            assert exit_code(c, timeout=60) == 0, c
     finally:
         try:
             stack.remove()
