@@ -1,7 +1,7 @@
 """Checkpoints of one agent in the run folder, written in place and torn by nothing.
 
 A checkpoint goes to one of two slot files (``agent<i>.ckpt`` and ``agent<i>.ckpt.b``), the
-one not holding the newest, overwritten in place by one ``pwrite``: a header (magic, version,
+one not holding the newest, overwritten in place by one ``pwritev``: a header (magic, version,
 length, CRC-32) and the pickle. A reader (the restarted agent) takes the slot with the highest
 version whose CRC holds, so a write cut off by the agent's death leaves the previous checkpoint
 to read. It is a pickle: it is read back only by the agent that wrote it, from its own folder,
@@ -13,11 +13,11 @@ the kernel write the new file back first, and with other writes queued on the di
 build, containers being made) that took up to 440 ms in one checkpoint, 0.7 ms on a quiet
 disk; an overwrite in place took at most 0.09 ms in the same test (docs/performance.md).
 
-The checkpoints are written by a thread, every 20 steps and after each record sent; before a
-record is sent, its sequence number and payload are noted in the same way in two small slot files
-(``agent<i>.ckpt.sent``, ``.sent.b``), at once: a restarted agent must never reuse a sequence
-number. The pickle of a checkpoint costs about a millisecond of the agent's CPU, and a record no
-longer waits for it.
+The checkpoints are written by a thread, every 20 steps and at the boundary after each record
+sent; before a record is sent, its sequence number and payload are noted in the same way in two
+small slot files (``agent<i>.ckpt.sent``, ``.sent.b``), at once: a restarted agent must never
+reuse a sequence number. The pickle of a checkpoint costs about a millisecond of the agent's
+CPU, and a record no longer waits for it.
 """
 
 from __future__ import annotations
@@ -151,7 +151,7 @@ class Writer:
         self.thread.start()
 
     def sending(self, run: str, seq: int, payload: bytes) -> None:
-        """Note the record ``seq`` before it is sent (one ``pwrite``, tens of microseconds): a
+        """Note the record ``seq`` before it is sent (one ``pwritev``, tens of microseconds): a
         restarted agent whose checkpoint is older goes on after it, never reusing ``seq``, and
         can still answer a refetch of it (agent/restore.py)."""
         self.sent.write(self.sent.newest + 1, pickle.dumps((run, seq, payload)))

@@ -1,7 +1,7 @@
 """Crash and rejoin: what a checkpoint holds, and an agent set back to one.
 
-A checkpoint is written every :data:`~agent.options.CHECKPOINT_EVERY` steps and after every own
-record is sent, by a thread; each record is noted at once before it is sent
+A checkpoint is written every :data:`~agent.options.CHECKPOINT_EVERY` steps and at the boundary
+after each own record sent, by a thread; each record is noted at once before it is sent
 (agent/checkpoint.py). A restored agent coasts its plant over the time it was down, asks every
 in-neighbour for what it sent meanwhile and, once its fresh session is matched, announces itself
 with a fresh record (agent/runtime.py).

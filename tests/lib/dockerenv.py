@@ -45,9 +45,10 @@ def exit_code(container: str, timeout: float) -> int:
     started (measured on this engine: "not running" is its condition); a Swarm task's container
     is listed from its creation, so the wait starts once the container has started.
     """
+    deadline = time.monotonic() + timeout
     wait_for(lambda: docker("inspect", "-f", "{{.State.StartedAt}}", container)
              != "0001-01-01T00:00:00Z", timeout, f"container {container} to start", poll=0.1)
-    return int(docker("wait", container, timeout=timeout))
+    return int(docker("wait", container, timeout=max(1.0, deadline - time.monotonic())))
 
 
 def docker_processes() -> set[tuple[int, str]]:
@@ -189,10 +190,6 @@ class Project:
     def volume(self, name: str) -> Path:
         """Where the project's volume ``name`` lies on this host."""
         return Path(docker("volume", "inspect", "-f", "{{.Mountpoint}}", f"{self.name}_{name}"))
-
-    def wait(self, container: str, timeout: float) -> int:
-        """Exit code of ``container`` once it has run and exited."""
-        return exit_code(container, timeout)
 
     def logs(self) -> str:
         return self.compose("logs", "--no-color")

@@ -56,7 +56,7 @@ def _running(engine: Docker, run_id: str, scale: str, *up: str, **variables: str
         project.up(*up)
         yield project, states
         for c in project.containers():
-            project.wait(c, timeout=60)  # the router exits once the supervisor is gone
+            exit_code(c, timeout=60)  # the router exits once the supervisor is gone
             info = project.inspect(c)
             states[info["Name"].lstrip("/")] = info
     finally:
@@ -69,7 +69,7 @@ def _running(engine: Docker, run_id: str, scale: str, *up: str, **variables: str
 def _wait_supervisor(project: Project, also: str | None = None) -> None:
     """The supervisor's exit 0; else its log (and the container ``also``'s) in the failure."""
     (sup,) = project.containers("supervisor")
-    if project.wait(sup, timeout=240) != 0:
+    if exit_code(sup, timeout=240) != 0:
         extra = docker("logs", also, check=False)[-3000:] if also else ""
         raise AssertionError(project.logs()[-5000:] + "\n" + extra)
 
