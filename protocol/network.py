@@ -18,7 +18,7 @@ lists of floats (protocol/stepmaths.py says why).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import expm
@@ -187,6 +187,17 @@ class Track:
     end: int
     X: np.ndarray | list
     ahead: np.ndarray | list | None
+    # (end, the track of the next block): a plan dropped by a record is planned again over
+    # the same block boundaries, and the move (an N n x N n product and the look-ahead rows)
+    # need not be made twice; not part of the state (nor of a checkpoint)
+    _next: "tuple[int, Track] | None" = field(default=None, compare=False, repr=False)
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_next"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._next = None
 
     @classmethod
     def start(cls, net: NetworkMap, j: int, step: int, X: np.ndarray, phase: int = 0) -> "Track":
@@ -198,10 +209,14 @@ class Track:
     def following(self, net: NetworkMap) -> "Track":
         """The track :meth:`at` moves this one to at step ``end + 1`` (the next block), as a
         new track: this one is left as it is (a plan that may be dropped reads ahead)."""
+        cached = self._next
+        if cached is not None and cached[0] == self.end:
+            return cached[1]
         # the constructor, not dataclasses.replace (which reads the fields each call): a plan
         # moves a track this way every K steps
         nxt = Track(self.j, self.base, self.end, self.X, self.ahead)
         nxt.at(net, self.end + 1)
+        self._next = (self.end, nxt)
         return nxt
 
     def at(self, net: NetworkMap, s: int) -> "np.ndarray | list":

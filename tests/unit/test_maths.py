@@ -174,3 +174,31 @@ def test_look_ahead_rows_and_powers_predict_the_network_vector(rule):
                                    rtol=1e-12, atol=1e-13)
         # its blocks end at the steps of its phase
         assert (step_by_step.base - phase) % net.K == 0
+
+
+def test_a_move_planned_twice_is_made_once_and_is_the_move_in_place():
+    """A plan dropped by a record is planned again over the same block boundaries: the track
+    of the next block is the one made the first time, equal to the move ``at`` makes in place;
+    once the track has moved in place, the next move is made anew; the cached move is no part
+    of a pickled track (a checkpoint)."""
+    import pickle
+
+    from protocol.network import Track
+
+    model, rng = _network_model("predictor")
+    net = model.net
+    X = rng.standard_normal(net.size)
+    tr = Track.start(net, 2, 5, X, phase=3)
+    first = tr.following(net)
+    assert tr.following(net) is first
+    in_place = Track.start(net, 2, 5, X, phase=3)
+    in_place.at(net, tr.end + 1)
+    assert (first.base, first.end) == (in_place.base, in_place.end)
+    np.testing.assert_array_equal(first.X, in_place.X)
+    np.testing.assert_array_equal(np.asarray(first.ahead), np.asarray(in_place.ahead))
+    tr.at(net, tr.end + 1)  # moved in place: its next block is the one after
+    second = tr.following(net)
+    assert second is not first and second.base == first.base + net.K
+    copy = pickle.loads(pickle.dumps(tr))
+    assert copy._next is None and (copy.base, copy.end) == (tr.base, tr.end)
+    np.testing.assert_array_equal(copy.X, tr.X)
