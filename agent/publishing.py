@@ -38,9 +38,16 @@ class Publisher:
         self.sent_log = SentLog()
         self.pub_wall: list[float] = []
         self.relays: list[bytes] = []  # every relay sent, for a handshake asked again
+        self.made: tuple[Record, bytes] | None = None  # a record encoded ahead (prepare)
+
+    def prepare(self, rec: Record) -> None:
+        """Encode ``rec`` now, ahead of its boundary (the core made it ahead: prepare_event)."""
+        if self.made is None or self.made[0] is not rec:
+            self.made = (rec, encode(Event.of(self.run, rec)))
 
     def record(self, rec: Record) -> None:
-        payload = encode(Event.of(self.run, rec))
+        made, self.made = self.made, None
+        payload = made[1] if made is not None and made[0] is rec else encode(Event.of(self.run, rec))
         self.sent_log.add(rec.seq, payload)
         self.before_record(rec.seq, payload)
         self.pub_wall.append(self.wall())  # the instant it is handed to the transport

@@ -206,6 +206,13 @@ class AgentRuntime:
         # up at the boundary before an own event: the ones let pass are caught up there, and
         # the record goes out at its own deadline, not after a catch-up
         w = max(s + known - 1, s + 1) if event else s + known + 1
+        if event and known == 1:
+            # the event is the next boundary: its record made and encoded now, so that only
+            # the sending is left at its deadline (a step that made its record there woke cold
+            # and took 0.3-0.4 ms to send it at N = 6: docs/performance.md)
+            rec = self.core.prepare_event()
+            if rec is not None:
+                self.out.prepare(rec)
         every, lag = self.telemetry_every, self.telemetry_lag
         # the last boundary has nothing of its own to do: the summary waits for the one after
         sample = max(every, ((s - lag) // every + 1) * every) + lag  # step 0 has no sample

@@ -38,6 +38,7 @@ def spread(k: int, N: int, period: int) -> int:
 # rebuilt from the scenario on restore, not checkpointed
 _REBUILT = ("model", "net", "maths", "weights", "in_nb", "in_blocks", "other_blocks", "others",
             "plan",  # the plan: planned again from the state
+            "prepared",  # the next event made ahead: made again, or at its boundary
             "rule", "decide", "on_event")  # the rule's: its memory is the state
 
 
@@ -66,6 +67,7 @@ class Counters:
     superseded: int = 0
     applied: int = 0
     event_steps: list[int] = field(default_factory=list)
+    made_ahead: int = 0  # events whose record was made at the boundary before (not reported)
 
 
 class AgentCore:
@@ -138,6 +140,8 @@ class AgentCore:
         self.pending: list[Record] = []
         self.counters = Counters()
         self.plan: list = []  # the next quiet steps (_plan), last first
+        # the planned own event of the next boundary, made ahead (prepare_event)
+        self.prepared: tuple | None = None
         self.plan_phase = spread(self.k, model.N, PLAN_STEPS)
         self.error_norm = 0.0
         self.threshold = model.threshold(0)
@@ -248,6 +252,30 @@ class AgentCore:
         if not self.plan:
             self.plan = self._plan()
         return len(self.plan), bool(self.plan) and self.plan[0][3] is None
+
+    def prepare_event(self) -> Record | None:
+        """The record of the next boundary, made now if it is a planned own event: the record
+        that boundary will send, if nothing changes before it (else it is made there, anew).
+
+        Made with the very same operations as at the boundary (:meth:`_event`), on the same
+        values: the planned state, ``thetahat_i`` advanced to that step, the own track. A
+        runtime makes it at the boundary before the event, where it is awake anyway, so that at
+        the event's own deadline only the sending is left (docs/choices.md, "Events are made ahead").
+        Kept only while the plan's step and ``thetahat_i`` are the ones it was made from: a
+        record applied meanwhile replaces either.
+        """
+        plan, made = self.plan, self.prepared
+        if (len(plan) != 1 or plan[0][3] is not None or self.on_event is not None
+                or self.model.rebase or self.sigma > 0):
+            return None
+        x, t = plan[0][0], self.s + 1
+        if made is not None and made[0] is x and made[1] is self.Y and made[2] == self.Y_step:
+            return made[3]  # made already (the driver asks at each of its turns)
+        theta = (self.net.theta_of(self.k, self.net.advance(self.Y, t - self.Y_step))
+                 if self.model.has_theta else np.zeros(0))
+        rec = Record(self.id, self.seq + 1, t, np.array(x, dtype=float), theta)
+        self.prepared = (x, self.Y, self.Y_step, rec, self._track(rec))
+        return rec
 
     def _plan(self) -> list:
         """The next quiet steps, last first: ``(x, ||e||, threshold, u, moved, memory)`` each.
@@ -397,7 +425,16 @@ class AgentCore:
         return Track.start(self.net, j, rec.step, X, phase=(self.k + j) % self.net.K)
 
     def _event(self) -> Record:
+        made, self.prepared = self.prepared, None
         self.seq += 1
+        if made is not None:
+            x, Y, Y_step, rec, own = made
+            # the same step of the same plan (its x), the same thetahat_i: the same record
+            if x is self.x and Y is self.Y and Y_step == self.Y_step and rec.step == self.s \
+                    and rec.seq == self.seq:
+                self.own = own
+                self.counters.made_ahead += 1
+                return rec
         rec = Record(self.id, self.seq, self.s, np.array(self.x, dtype=float), self.theta)
         self.own = self._track(rec)
         return rec

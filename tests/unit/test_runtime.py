@@ -132,6 +132,13 @@ def test_boundaries_let_pass_and_caught_up_change_nothing(paper, rule, steps_lat
         assert passed > 0.5 * sc.N * sc.run.steps, passed  # most boundaries had nothing to do
     if steps_late:
         assert sum(s.late for s in _summaries(net).values()) > 0
+    made = sum(rt.core.counters.made_ahead for rt in net.runtimes.values())
+    if rule == "predictor":
+        # most events were made at the boundary before (those a record came between, anew)
+        events = sum(rt.core.counters.events for rt in net.runtimes.values())
+        assert 0.5 * events < made <= events, (made, events)
+    elif rule in ("zero-input", "predictor-rebase"):
+        assert made == 0  # nothing planned, or a re-base at the event: made at the boundary
 
 
 def test_every_step_lets_no_boundary_pass(paper):
