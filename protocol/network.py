@@ -190,7 +190,7 @@ class Track:
     # (end, the track of the next block): a plan dropped by a record is planned again over
     # the same block boundaries, and the move (an N n x N n product and the look-ahead rows)
     # need not be made twice; not part of the state (nor of a checkpoint)
-    _next: "tuple[int, Track] | None" = field(default=None, compare=False, repr=False)
+    _next: tuple[int, Track] | None = field(default=None, compare=False, repr=False)
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k != "_next"}
