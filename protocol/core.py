@@ -264,16 +264,15 @@ class AgentCore:
         Kept only while the plan's step and ``thetahat_i`` are the ones it was made from: a
         record applied meanwhile replaces either.
         """
-        plan, made = self.plan, self.prepared
+        plan = self.plan
         if (len(plan) != 1 or plan[0][3] is not None or self.on_event is not None
                 or self.model.rebase or self.sigma > 0):
             return None
         x, t = plan[0][0], self.s + 1
-        if made is not None and made[0] is x and made[1] is self.Y and made[2] == self.Y_step:
+        made = self._made_from(x)
+        if made is not None:
             return made[3]  # made already (the driver asks at each of its turns)
-        theta = (self.net.theta_of(self.k, self.net.advance(self.Y, t - self.Y_step))
-                 if self.model.has_theta else np.zeros(0))
-        rec = Record(self.id, self.seq + 1, t, np.array(x, dtype=float), theta)
+        rec = Record(self.id, self.seq + 1, t, np.array(x, dtype=float), self._theta_at(t))
         self.prepared = (x, self.Y, self.Y_step, rec, self._track(rec))
         return rec
 
@@ -351,9 +350,7 @@ class AgentCore:
     @property
     def theta(self) -> np.ndarray:
         """Current ``thetahat_i``."""
-        if not self.model.has_theta:
-            return np.zeros(0)
-        return self.net.theta_of(self.k, self._Y_now())
+        return self._theta_at(self.s)
 
     def xhat(self) -> "np.ndarray | list":
         """Own predicted state ``xhat_i`` from the own last record (floats for a small n)."""
@@ -425,22 +422,30 @@ class AgentCore:
         return Track.start(self.net, j, rec.step, X, phase=(self.k + j) % self.net.K)
 
     def _event(self) -> Record:
-        made, self.prepared = self.prepared, None
+        # made ahead from the same step of the same plan (its x) and the same thetahat_i: the
+        # same record (an event since would have dropped that plan)
+        made, self.prepared = self._made_from(self.x), None
         self.seq += 1
         if made is not None:
-            x, Y, Y_step, rec, own = made
-            # the same step of the same plan (its x), the same thetahat_i: the same record
-            if x is self.x and Y is self.Y and Y_step == self.Y_step and rec.step == self.s \
-                    and rec.seq == self.seq:
-                self.own = own
-                self.counters.made_ahead += 1
-                return rec
+            self.own = made[4]
+            self.counters.made_ahead += 1
+            return made[3]
         rec = Record(self.id, self.seq, self.s, np.array(self.x, dtype=float), self.theta)
         self.own = self._track(rec)
         return rec
 
-    def _Y_now(self) -> np.ndarray:
-        return self.net.advance(self.Y, self.s - self.Y_step)
+    def _theta_at(self, t: int) -> np.ndarray:
+        """``thetahat_i`` at step ``t >= Y_step`` (no touch after ``Y_step``)."""
+        if not self.model.has_theta:
+            return np.zeros(0)
+        return self.net.theta_of(self.k, self.net.advance(self.Y, t - self.Y_step))
+
+    def _made_from(self, x) -> tuple | None:
+        """The event made ahead, if made from the plan's step ``x`` and today's ``thetahat_i``."""
+        made = self.prepared
+        if made is not None and made[0] is x and made[1] is self.Y and made[2] == self.Y_step:
+            return made
+        return None
 
     def _rebase(self) -> None:
         # thetahat_i still carries i's own noise since its in-neighbours' last records; re-base
