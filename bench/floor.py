@@ -40,10 +40,9 @@ def main(agent: int, n: int, endpoint: str, t0: float | None, steps: int, period
     agent's real-time phase with ``--rt-priority``; ``t0`` None: :func:`start_at`)."""
     import zenoh
 
-    conf = zenoh.Config()
-    for key, value in (("mode", '"client"'), ("connect/endpoints", json.dumps([endpoint])),
-                       ("scouting/multicast/enabled", "false")):
-        conf.insert_json5(key, value)
+    from transport.config import make_config
+    # the agents' session settings (transport/settings.py: lease, no shared memory)
+    conf = make_config("client", [endpoint], [], None, [])
     zenoh.init_log_from_env_or("error")
     if plan is not None:
         with zenoh.open(conf) as session:

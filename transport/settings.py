@@ -12,6 +12,11 @@ from typing import Sequence
 # Zenoh's default lease: a process that dies is seen at once by its TCP close, so a short
 # lease buys nothing but keep-alives (CPU while waiting) and false losses on a busy host
 LEASE_MS = 10000
+# Zenoh's shared memory off: with it on (Zenoh's default), a session's first put above 3 KB
+# (here the summaries; every record from about 170 agents on) makes a 16 MiB pool that the
+# kernel zeroes page by page: 1.6 GB in 100 agents at the same instant, more than a second of
+# both cores (docs/performance.md). Records are a few KB and go by TCP across hosts anyway.
+SHARED_MEMORY = "false"
 
 
 def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
@@ -31,7 +36,8 @@ def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
     """
     pairs = [("mode", json.dumps(mode)),
              ("scouting/multicast/enabled", "false"),
-             ("transport/link/tx/lease", str(LEASE_MS))]
+             ("transport/link/tx/lease", str(LEASE_MS)),
+             ("transport/shared_memory/enabled", SHARED_MEMORY)]
     if mode == "router":
         pairs.append(("scouting/delay", "0"))
     if connect:
