@@ -10,9 +10,11 @@ and ``expm(Omega_j h)`` are that map seen in agent j's coordinates
 (tests/test_maths.py checks the residual). Under the zero-input rules a record is
 ``x_j`` alone and ``F = expm(A h)``.
 
-A receiver needs only ``xhat_j``: the next ``K`` steps of it are one product of the
-precomputed block ``[E_j F; ...; E_j F^K]`` with ``X`` (:class:`Track`); a state-only
-record is simply iterated. For a small n the looked-up ``xhat_j`` of a predictor rule are
+A receiver needs only ``xhat_j``: the next ``K`` steps of it are one product of a
+block of the precomputed rows ``[E_j F; ...; E_j F^R]`` (``R``, the reach, a multiple of
+``K``) with the record's ``X`` (:class:`Track`), so a track is moved to its next block by a
+small product and not by ``F^K`` (docs/design.md section 2); a state-only record is simply
+iterated. For a small n the looked-up ``xhat_j`` of a predictor rule are
 lists of floats (protocol/stepmaths.py says why).
 """
 
@@ -32,6 +34,11 @@ AHEAD_BUDGET = 160 * 2**20
 AHEAD_MAX = 64
 # bytes of the map's powers made ahead of a run (NetworkMap.warm)
 POWERS_BUDGET = 64 * 2**20
+# bytes of the rows of all N agents beyond the first block (the reach, NetworkMap.R), and the
+# reach at most, in blocks of K: a move costs a K n x N n product instead of F^K X (an N n x N n
+# one, 320 KB of matrix at N = 100), and F^R X is made once every R steps of a record's life
+REACH_BUDGET = 96 * 2**20
+REACH_BLOCKS = 16
 
 
 def ahead_steps(N: int, size: int, n: int, steps: int, readers: float,
@@ -50,6 +57,18 @@ def ahead_steps(N: int, size: int, n: int, steps: int, readers: float,
            and N * 2 * k * n * size * 8 <= budget):
         k *= 2
     return k
+
+
+def reach_steps(N: int, size: int, n: int, K: int, steps: int,
+                budget: int = REACH_BUDGET) -> int:
+    """Reach ``R``: ``K`` times a power of two, up to :data:`REACH_BLOCKS` blocks, no more than
+    the run needs (``steps``), within ``budget`` bytes for the rows of N agents (``N R n size``
+    floats; K itself is always allowed)."""
+    r = K
+    while (2 * r <= K * REACH_BLOCKS and r < steps
+           and N * 2 * r * n * size * 8 <= budget):
+        r *= 2
+    return r
 
 
 class NetworkMap:
@@ -85,6 +104,7 @@ class NetworkMap:
         self.floats = uses_floats(self.n, self.with_theta)
         readers = 1.0 if lap is None else 1.0 + np.count_nonzero(lap - np.diag(np.diag(lap))) / self.N
         self.K = ahead_steps(self.N, self.size, self.n, steps, readers)
+        self.R = reach_steps(self.N, self.size, self.n, self.K, steps)
         self.steps = steps
         self._powers = [self.F]
         self._rows: dict[int, np.ndarray] = {}
@@ -135,11 +155,12 @@ class NetworkMap:
         return slice(b, b + self.n)
 
     def rows(self, j: int) -> np.ndarray:
-        """``[E_j F; E_j F^2; ...; E_j F^K]`` (K n x size), by doubling, cached."""
+        """``[E_j F; E_j F^2; ...; E_j F^R]`` (R n x size), by doubling, cached; its first K
+        blocks are the look-ahead of a record's first block."""
         if j not in self._rows:
             r = self.F[self.slot(j)]
             with one_blas_thread():
-                for m in range(self.K.bit_length() - 1):
+                for m in range(self.R.bit_length() - 1):
                     r = np.vstack([r, r @ self.power(m)])
             self._rows[j] = r
         return self._rows[j]
@@ -156,9 +177,11 @@ class NetworkMap:
         X[:j], X[j + 1:] = diff[:j], diff[j:]
         return X.ravel()
 
-    def ahead(self, j: int, X: np.ndarray) -> "np.ndarray | list":
-        """``xhat_j`` at the next K steps from the network vector ``X``, row by row."""
-        a = (self.rows(j) @ X).reshape(self.K, self.n)
+    def ahead(self, j: int, X: np.ndarray, d: int = 0) -> "np.ndarray | list":
+        """``xhat_j`` at steps ``d + 1 .. d + K`` after the network vector ``X``, row by row
+        (``d + K <= R``)."""
+        n = self.n
+        a = (self.rows(j)[d * n:(d + self.K) * n] @ X).reshape(self.K, n)
         return a.tolist() if self.floats else a
 
     def theta_of(self, j: int, X: np.ndarray) -> np.ndarray:
@@ -174,12 +197,14 @@ class NetworkMap:
 class Track:
     """The prediction of one record: ``xhat_j`` at any step from its stamp on.
 
-    ``X`` is the network vector at step ``base``, the stamp or a block boundary (a step
-    ``t`` with ``t = phase mod K``); ``ahead`` holds ``xhat_j`` at ``base + 1 .. end``, up to
-    the next boundary. Boundaries depend only on the stamp and the phase, so a record gives
-    the same predictions whenever it arrives; a phase per (receiver, sender) spreads the
-    advances of an agent's records over the K steps (all records of t = 0 would otherwise
-    advance at the same steps).
+    ``X`` is the network vector at step ``origin``: the stamp, or a step the track was moved
+    to once it outgrew the reach (``R`` steps of rows). ``ahead`` holds ``xhat_j`` at
+    ``base + 1 .. end``, a block up to the next boundary (a step ``t`` with
+    ``t = phase mod K``), one block of the rows times ``X``. Boundaries depend only on the stamp
+    and the phase, and where ``X`` is moved only on the reach, so a record gives the same
+    predictions whenever it arrives; a phase per (receiver, sender) spreads the moves of an
+    agent's records over the K steps (all records of t = 0 would otherwise move at the same
+    steps).
     """
 
     j: int
@@ -187,9 +212,10 @@ class Track:
     end: int
     X: np.ndarray | list
     ahead: np.ndarray | list | None
+    origin: int
     # (end, the track of the next block): a plan dropped by a record is planned again over
-    # the same block boundaries, and the move (an N n x N n product and the look-ahead rows)
-    # need not be made twice; not part of the state (nor of a checkpoint)
+    # the same block boundaries, and the move (the look-ahead product) need not be made
+    # twice; not part of the state (nor of a checkpoint)
     _next: tuple[int, Track] | None = field(default=None, compare=False, repr=False)
 
     def __getstate__(self) -> dict:
@@ -197,14 +223,15 @@ class Track:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self.__dict__.setdefault("origin", self.base)  # a track pickled with X at its base
         self._next = None
 
     @classmethod
     def start(cls, net: NetworkMap, j: int, step: int, X: np.ndarray, phase: int = 0) -> "Track":
         if not net.with_theta:
-            return cls(j, step, step, X, None)
+            return cls(j, step, step, X, None, step)
         end = step + (phase - step - 1) % net.K + 1
-        return cls(j, step, end, X, net.ahead(j, X))
+        return cls(j, step, end, X, net.ahead(j, X), step)
 
     def following(self, net: NetworkMap) -> "Track":
         """The track :meth:`at` moves this one to at step ``end + 1`` (the next block), as a
@@ -214,7 +241,7 @@ class Track:
             return cached[1]
         # the constructor, not dataclasses.replace (which reads the fields each call): a plan
         # moves a track this way every K steps
-        nxt = Track(self.j, self.base, self.end, self.X, self.ahead)
+        nxt = Track(self.j, self.base, self.end, self.X, self.ahead, self.origin)
         nxt.at(net, self.end + 1)
         self._next = (self.end, nxt)
         return nxt
@@ -232,16 +259,22 @@ class Track:
             return self.X
         if 0 < d and s <= self.end:
             return self.ahead[d - 1]
-        if d == 0:
+        if s == self.origin:
             own = self.X[net.slot(self.j)]
             return own.tolist() if net.floats else own
-        # past the block: move to the last boundary before s, one block at a time
-        X = net.advance(self.X, self.end - self.base)
-        FK = net.power(net.K.bit_length() - 1)
-        base = self.end
-        while base + net.K < s:
-            X = FK @ X
-            base += net.K
-        self.X, self.base, self.end = X, base, base + net.K
-        self.ahead = net.ahead(self.j, X)
+        if d == 0:  # a boundary read again after a move: the last row of the block before
+            n, r = net.n, s - self.origin
+            own = net.rows(self.j)[(r - 1) * n:r * n] @ self.X
+            return own.tolist() if net.floats else own
+        # past the block: to the last boundary before s
+        K, R = net.K, net.R
+        base = self.end + (s - self.end - 1) // K * K
+        while base + K - self.origin > R:
+            # X moved to the first boundary whose block leaves the reach: the same steps
+            # whether the track is read every step or jumps (the same products, the same bits)
+            first = self.origin + R - K + 1
+            to = first + (self.end - first) % K
+            self.X, self.origin = net.advance(self.X, to - self.origin), to
+        self.base, self.end = base, base + K
+        self.ahead = net.ahead(self.j, self.X, base - self.origin)
         return self.ahead[s - base - 1]

@@ -158,22 +158,32 @@ def test_look_ahead_rows_and_powers_predict_the_network_vector(rule):
     model, rng = _network_model(rule)
     net = model.net
     X = rng.standard_normal(net.size)
-    ahead = (net.rows(2) @ X).reshape(net.K, net.n)
+    # every block of the rows, up to the reach: E_j F^d X for d = 1 .. R
+    assert net.R % net.K == 0 and net.R > net.K
+    ahead = np.concatenate([np.asarray(net.ahead(2, X, d)) for d in range(0, net.R, net.K)])
     Xk = X
-    for k in range(net.K):
+    for k in range(net.R):
         Xk = net.F @ Xk
         assert np.abs(ahead[k] - Xk[net.slot(2)]).max() < 1e-13 * max(1.0, np.abs(Xk).max())
     np.testing.assert_allclose(net.advance(X, 37), np.linalg.matrix_power(net.F, 37) @ X,
                                rtol=1e-12, atol=1e-13)
     # a record's predictions do not depend on when it is read: stepwise or in one jump
+    # ... and past the reach, where X is moved once
+    far = 2 * net.R + 3
     for phase in (0, 3, net.K - 1):
         step_by_step, jump = Track.start(net, 2, 5, X, phase), Track.start(net, 2, 5, X, phase)
-        seen = [step_by_step.at(net, s).copy() for s in range(5, 5 + 3 * net.K + 2)]
-        np.testing.assert_array_equal(jump.at(net, 5 + 3 * net.K + 1), seen[-1])
-        np.testing.assert_allclose(seen[-1], net.advance(X, 3 * net.K + 1)[net.slot(2)],
-                                   rtol=1e-12, atol=1e-13)
-        # its blocks end at the steps of its phase
+        seen = [np.copy(step_by_step.at(net, s)) for s in range(5, 5 + far + 1)]
+        np.testing.assert_array_equal(jump.at(net, 5 + far), seen[-1])
+        strides = Track.start(net, 2, 5, X, phase)
+        for s in range(5, 5 + far + 1, 97):
+            np.testing.assert_array_equal(strides.at(net, s), seen[s - 5])
+        for d in (net.K + 1, net.R, net.R + 1, far):
+            np.testing.assert_allclose(seen[d], net.advance(X, d)[net.slot(2)],
+                                       rtol=1e-12, atol=1e-13)
+        # its blocks end at the steps of its phase, and X is moved only past the reach
         assert (step_by_step.base - phase) % net.K == 0
+        assert step_by_step.origin > 5 and step_by_step.origin == jump.origin
+        np.testing.assert_array_equal(step_by_step.X, jump.X)
 
 
 def test_a_move_planned_twice_is_made_once_and_is_the_move_in_place():
