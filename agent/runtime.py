@@ -231,11 +231,30 @@ class AgentRuntime:
         if mono is None:
             mono = self.clk.monotonic()
             mono = mono - (self.clk.time() - at) if at else mono
-        s0 = self.core.s
-        while (self.phase is Phase.RUNNING and not self.preroll and self.core.s + 1 < self.wake_step
-               and self.due <= mono):
-            self._step()
-        return self.core.s != s0
+        if self.phase is not Phase.RUNNING or self.preroll or self.due > mono:
+            return False
+        # the boundaries before wake_step whose deadline came: due, due + one step, ...
+        passed = min(self.wake_step - 1 - self.core.s,
+                     math.floor((mono - self.due) / self.clock.step_wall) + 1)
+        if passed <= 0:
+            return False
+        self._let_pass(passed)
+        return True
+
+    def _let_pass(self, steps: int) -> None:
+        """``steps`` boundaries let pass, in one go: what :meth:`_step` does at such a
+        boundary, without what :meth:`_wake_step` made sure none of them has (a record sent or
+        waiting, a sample, a checkpoint, a refetch, a deadline to mark). At 100 agents most
+        boundaries are let pass (35,000 of 40,000 with events): one at a time they were most of
+        a quiet agent's CPU (docs/performance.md, "Boundaries let pass in one go")."""
+        core, book, out = self.core, self.book, self.out
+        for _ in range(steps):
+            rec = core.step()
+            if rec is not None:  # never planned so (the wake is the boundary before an event)
+                out.record(rec)
+            book.step(core)
+        self.let_pass += steps
+        self._next_boundary()
 
     def deadline_after(self, at: float) -> float:
         """Monotonic instant of the first boundary whose deadline comes after wall time ``at``:

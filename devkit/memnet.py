@@ -217,7 +217,10 @@ class MemoryNet:
         self.clock.advance_to(t)
         for d, i in sorted(due, key=lambda x: x[1]):
             if i and d <= t and i in self.runtimes:
-                self.runtimes[i].on_time(t)
+                rt = self.runtimes[i]
+                # as agent/driver.py: the boundaries let pass first, in one go
+                if not (self.wake and rt.catch_up(mono=t)):
+                    rt.on_time(t)
         # records on the bus arrive after the boundaries of their instant
         while self.later and self.later[0][0] <= t:
             _, _, sender, topic, payload = heapq.heappop(self.later)
