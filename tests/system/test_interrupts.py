@@ -14,9 +14,22 @@ from transport.config import free_port, make_config
 
 
 def _interrupt_when(argv: list[str], waiting: str) -> tuple[int, str]:
-    """Start ``etcnet agent`` with ``argv``, SIGINT it once its output says ``waiting``."""
-    proc = subprocess.Popen([sys.executable, "-m", "agent", str(SCENARIOS / "paper.toml"), *argv],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """Start ``etcnet agent`` with ``argv``, SIGINT it once its output says ``waiting``.
+
+    A suite started in the background (``nohup ... &``) has SIGINT ignored, and an ignored signal
+    stays ignored across exec: the agent would rightly not hear Ctrl-C. Here it is started as from
+    a terminal, with SIGINT at its default.
+    """
+    ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    if ignored:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # a handler is reset at exec
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "agent", str(SCENARIOS / "paper.toml"),
+                                 *argv], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         for line in proc.stdout:  # its own lines say what it waits for
             if waiting in line:

@@ -184,6 +184,13 @@ def test_look_ahead_rows_and_powers_predict_the_network_vector(rule):
         assert (step_by_step.base - phase) % net.K == 0
         assert step_by_step.origin > 5 and step_by_step.origin == jump.origin
         np.testing.assert_array_equal(step_by_step.X, jump.X)
+        # a block's first step read again once X is behind it (the last row of the block before)
+        later = Track.start(net, 2, 5, X, phase)
+        later.at(net, 5 + far)
+        later.at(net, later.end + 1)
+        assert later.base > later.origin
+        np.testing.assert_allclose(later.at(net, later.base),
+                                   net.advance(X, later.base - 5)[net.slot(2)], rtol=1e-12, atol=1e-13)
 
 
 def test_a_move_planned_twice_is_made_once_and_is_the_move_in_place():
