@@ -259,12 +259,9 @@ class Track:
             return self.X
         if 0 < d and s <= self.end:
             return self.ahead[d - 1]
-        if s == self.origin:
-            own = self.X[net.slot(self.j)]
-            return own.tolist() if net.floats else own
-        if d == 0:  # a boundary read again after a move: the last row of the block before
+        if d == 0:  # X's own step, or a boundary read again (the last row of the block before)
             n, r = net.n, s - self.origin
-            own = net.rows(self.j)[(r - 1) * n:r * n] @ self.X
+            own = self.X[net.slot(self.j)] if r == 0 else net.rows(self.j)[(r - 1) * n:r * n] @ self.X
             return own.tolist() if net.floats else own
         # past the block: to the last boundary before s
         K, R = net.K, net.R
