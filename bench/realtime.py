@@ -17,8 +17,10 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
+from typing import Callable, TypeVar
 
 
 from devkit.graphs import random_scenario_text
@@ -26,6 +28,7 @@ from devkit.graphs import random_scenario_text
 REPO = Path(__file__).resolve().parents[1]
 # CPU from /proc, for every bench that reads it
 TICKS = os.sysconf("SC_CLK_TCK")
+T_ = TypeVar("T_")
 
 
 def cpu_seconds(pid: int, thread: bool = False) -> float:
@@ -36,14 +39,52 @@ def cpu_seconds(pid: int, thread: bool = False) -> float:
 
 
 def run_ns(pid: int) -> int:
-    """Nanoseconds every thread of ``pid`` has run (the scheduler's own account)."""
-    total = 0
-    for task in Path(f"/proc/{pid}/task").iterdir():
+    """Nanoseconds every thread of ``pid`` has run (the scheduler's own account).
+
+    Plain ``os`` calls, not pathlib: the benches read this in the middle of the runs they
+    measure, and at 100 agents (about 2,300 threads) pathlib's reads took 100 ms of CPU.
+    """
+    total, base = 0, f"/proc/{pid}/task/"
+    for tid in os.listdir(base):
         try:
-            total += int((task / "schedstat").read_text().split()[0])
+            fd = os.open(f"{base}{tid}/schedstat", os.O_RDONLY)
         except (FileNotFoundError, ProcessLookupError):
             continue  # a thread that ended between the listing and the read
+        try:
+            total += int(os.read(fd, 128).split(maxsplit=1)[0])
+        except (ProcessLookupError, IndexError):
+            continue  # ended between the open and the read
+        finally:
+            os.close(fd)
     return total
+
+
+def when_idle(fn: Callable[[], T_]) -> T_:
+    """``fn()`` in a thread of its own under ``SCHED_IDLE``, its result or its exception.
+
+    A bench's reads of /proc in the middle of a run must not take a core from the run: under
+    ``SCHED_IDLE`` they get the CPU the run leaves idle (about half of it at 100 agents). The
+    policy is the new thread's alone, so nothing the bench launches inherits it, and this
+    thread never has to come back from it (unprivileged, it could not).
+    """
+    box: dict[str, object] = {}
+
+    def target() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        except OSError:
+            pass  # not offered here: read at the normal priority
+        try:
+            box["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001  (raised again in the caller)
+            box["error"] = exc
+
+    reader = threading.Thread(target=target, name="idle-reader")
+    reader.start()
+    reader.join()
+    if "error" in box:
+        raise box["error"]  # type: ignore[misc]
+    return box["value"]  # type: ignore[return-value]
 
 
 def random_scenario(N: int, T: float, seed: int = 1) -> str:

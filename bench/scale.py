@@ -54,7 +54,7 @@ from bench.deliveries import deliveries, floor_deliveries, router_split  # noqa:
 from bench.loads import Loaded, record_size, with_events  # noqa: E402
 from protocol.reference import simulate  # noqa: E402
 from protocol.scenario import from_mapping  # noqa: E402
-from bench.realtime import paper, random_scenario, run_ns  # noqa: E402
+from bench.realtime import paper, random_scenario, run_ns, when_idle  # noqa: E402
 from transport.config import free_port  # noqa: E402
 
 H = 0.01
@@ -65,14 +65,18 @@ FLOOR_LEAD_S = 0.5
 def cpu_of(pids: list[int]) -> float:
     """CPU seconds of the live processes among ``pids``, every thread, from the scheduler's
     own account in nanoseconds (/proc/<pid>/task/*/schedstat): the 10 ms ticks of
-    /proc/<pid>/stat are too coarse for the 0.2 s window of a T = 4 s run at scale 16."""
-    total = 0
-    for pid in pids:
-        try:
-            total += run_ns(pid)
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-    return total / 1e9
+    /proc/<pid>/stat are too coarse for the 0.2 s window of a T = 4 s run at scale 16.
+    Read under ``SCHED_IDLE`` (:func:`bench.realtime.when_idle`), in the order given, so that
+    each process's two reads are about the window apart."""
+    def read() -> int:
+        total = 0
+        for pid in pids:
+            try:
+                total += run_ns(pid)
+            except (FileNotFoundError, ProcessLookupError):
+                continue
+        return total
+    return when_idle(read) / 1e9
 
 
 def wait_until(instant: float) -> None:
