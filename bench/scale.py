@@ -62,12 +62,13 @@ H = 0.01
 FLOOR_LEAD_S = 0.5
 
 
-def cpu_of(pids: list[int]) -> float:
+def cpu_of(pids: list[int], idle: bool = True) -> float:
     """CPU seconds of the live processes among ``pids``, every thread, from the scheduler's
     own account in nanoseconds (/proc/<pid>/task/*/schedstat): the 10 ms ticks of
     /proc/<pid>/stat are too coarse for the 0.2 s window of a T = 4 s run at scale 16.
-    Read under ``SCHED_IDLE`` (:func:`bench.realtime.when_idle`), in the order given, so that
-    each process's two reads are about the window apart."""
+    With ``idle``, read under ``SCHED_IDLE`` (:func:`bench.realtime.when_idle`), in the order
+    given, so that each process's two reads are about the window apart; without, at once (a
+    read whose instant matters more than its CPU, on a saturated machine)."""
     def read() -> int:
         total = 0
         for pid in pids:
@@ -76,7 +77,7 @@ def cpu_of(pids: list[int]) -> float:
             except (FileNotFoundError, ProcessLookupError):
                 continue
         return total
-    return when_idle(read) / 1e9
+    return (when_idle(read) if idle else read()) / 1e9
 
 
 def wait_until(instant: float) -> None:

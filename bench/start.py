@@ -78,7 +78,9 @@ class Watch:
         except FileNotFoundError:
             return
         if b": ready" in tail:
-            self.ready_cpu[agent] = cpu_of([pid])
+            # at once: during the launch both cores are busy, and an idle-priority read could
+            # wait there for seconds
+            self.ready_cpu[agent] = cpu_of([pid], idle=False)
             self.ready_wall[agent] = time.time()
         else:
             # keep a partial line for the next look

@@ -39,6 +39,7 @@ def test_run_ns_counts_every_thread_of_a_process():
         assert child.stdout.readline().strip() == "done"
         assert run_ns(child.pid) >= 0.3e9
         assert cpu_of([child.pid]) == pytest.approx(run_ns(child.pid) / 1e9, rel=0.05)
+        assert cpu_of([child.pid], idle=False) == pytest.approx(run_ns(child.pid) / 1e9, rel=0.05)
     finally:
         child.stdin.close()
         child.wait(timeout=10)
