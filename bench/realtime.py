@@ -17,8 +17,8 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, TypeVar
 
@@ -59,6 +59,21 @@ def run_ns(pid: int) -> int:
     return total
 
 
+def run_ns_or_0(pid: int) -> int:
+    """:func:`run_ns`, 0 for a process that is gone."""
+    try:
+        return run_ns(pid)
+    except (FileNotFoundError, ProcessLookupError):
+        return 0
+
+
+def _idle_priority() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except OSError:
+        pass  # not offered here: read at the normal priority
+
+
 def when_idle(fn: Callable[[], T_]) -> T_:
     """``fn()`` in a thread of its own under ``SCHED_IDLE``, its result or its exception.
 
@@ -67,24 +82,8 @@ def when_idle(fn: Callable[[], T_]) -> T_:
     policy is the new thread's alone, so nothing the bench launches inherits it, and this
     thread never has to come back from it (unprivileged, it could not).
     """
-    box: dict[str, object] = {}
-
-    def target() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-        except OSError:
-            pass  # not offered here: read at the normal priority
-        try:
-            box["value"] = fn()
-        except BaseException as exc:  # noqa: BLE001  (raised again in the caller)
-            box["error"] = exc
-
-    reader = threading.Thread(target=target, name="idle-reader")
-    reader.start()
-    reader.join()
-    if "error" in box:
-        raise box["error"]  # type: ignore[misc]
-    return box["value"]  # type: ignore[return-value]
+    with ThreadPoolExecutor(1, thread_name_prefix="idle-reader", initializer=_idle_priority) as pool:
+        return pool.submit(fn).result()
 
 
 def random_scenario(N: int, T: float, seed: int = 1) -> str:

@@ -54,7 +54,7 @@ from bench.deliveries import deliveries, floor_deliveries, router_split  # noqa:
 from bench.loads import Loaded, record_size, with_events  # noqa: E402
 from protocol.reference import simulate  # noqa: E402
 from protocol.scenario import from_mapping  # noqa: E402
-from bench.realtime import paper, random_scenario, run_ns, when_idle  # noqa: E402
+from bench.realtime import paper, random_scenario, run_ns_or_0, when_idle  # noqa: E402
 from transport.config import free_port  # noqa: E402
 
 H = 0.01
@@ -70,13 +70,7 @@ def cpu_of(pids: list[int], idle: bool = True) -> float:
     given, so that each process's two reads are about the window apart; without, at once (a
     read whose instant matters more than its CPU, on a saturated machine)."""
     def read() -> int:
-        total = 0
-        for pid in pids:
-            try:
-                total += run_ns(pid)
-            except (FileNotFoundError, ProcessLookupError):
-                continue
-        return total
+        return sum(run_ns_or_0(pid) for pid in pids)
     return (when_idle(read) if idle else read()) / 1e9
 
 

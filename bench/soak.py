@@ -25,7 +25,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from bench.loads import with_events  # noqa: E402
-from bench.realtime import run_ns, when_idle  # noqa: E402
+from bench.realtime import run_ns_or_0, when_idle  # noqa: E402
 
 H = 0.01
 # RSS may grow this much after the first minute
@@ -48,14 +48,7 @@ def sample(pids: dict[str, int]) -> dict[str, tuple[int | None, int]]:
     """(RSS in kB, run ns) of each named process now, read under ``SCHED_IDLE``
     (:func:`bench.realtime.when_idle`: not a core taken from the run every 10 s)."""
     def read() -> dict[str, tuple[int | None, int]]:
-        out = {}
-        for name, pid in pids.items():
-            try:
-                ns = run_ns(pid)
-            except (FileNotFoundError, ProcessLookupError):
-                ns = 0
-            out[name] = (rss_kb(pid), ns)
-        return out
+        return {name: (rss_kb(pid), run_ns_or_0(pid)) for name, pid in pids.items()}
     return when_idle(read)
 
 
