@@ -7,17 +7,25 @@ each delivery's arrival stamp (``recv_wall``: the instant the transport's handle
 every delivery has an arrival minus deadline (negative: on time, late or not), an arrival
 minus publish, and every record a publish minus its own nominal instant (the sender's lag).
 ``bench/scale.py`` prints these beside the floor's (``bench/floor.py``, same deadlines).
+
+``by_burst``: the deliveries and those after their deadline by how many records were stamped
+at the same step as theirs (1, 2, ... :data:`BURST_TOP` or more): late records come in the
+steps where many agents fire at once (docs/performance.md, "Late records come with bursts").
 """
 
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from agent.runtime import phase_offset
 from protocol.scenario import load
+
+# the last bucket of by_burst: this many records stamped at one step, or more
+BURST_TOP = 5
 
 
 def percentiles_ms(v: np.ndarray) -> dict:
@@ -26,6 +34,18 @@ def percentiles_ms(v: np.ndarray) -> dict:
         return {"p50": None, "p99": None, "max": None}
     return {"p50": 1e3 * float(np.median(v)), "p99": 1e3 * float(np.percentile(v, 99)),
             "max": 1e3 * float(v.max())}
+
+
+def by_burst(stamps: list[int], lateness: list[float], per_step: Counter) -> dict[int, list[int]]:
+    """Deliveries and those after the deadline, ``{k: [deliveries, after]}``, by the number
+    ``k`` of records stamped at a delivery's own step (``per_step``; the last k counts
+    :data:`BURST_TOP` or more)."""
+    found: dict[int, list[int]] = {}
+    for step, late in zip(stamps, lateness):
+        cell = found.setdefault(min(per_step[step], BURST_TOP), [0, 0])
+        cell[0] += 1
+        cell[1] += late > 0
+    return dict(sorted(found.items()))
 
 
 def summaries(out: Path) -> dict[int, dict]:
@@ -45,13 +65,14 @@ def deliveries(out: Path) -> dict:
     t0, scale, N, delay = net["t0"], net["scale"], sc.N, sc.run.delay
     step_wall = sc.run.h / scale
     s = summaries(out)
-    lateness, transit, sender_lag = [], [], []
+    lateness, transit, sender_lag, stamps = [], [], [], []
     for i, si in s.items():
         offset = phase_offset(i, N) * step_wall
         for j, seq, arrived, _taken in si["recv_wall"]:
             steps = s.get(j, {}).get("event_steps", [])
             if not 1 <= seq <= len(steps):
                 continue  # not a record of the run's steps (or its sender sent no summary)
+            stamps.append(steps[seq - 1])
             lateness.append(arrived - (t0 + (steps[seq - 1] + delay) * step_wall + offset))
             pub = s[j]["pub_wall"]
             if seq < len(pub):
@@ -67,7 +88,9 @@ def deliveries(out: Path) -> dict:
             "deliveries": late.size, "after_deadline": int((late > 0).sum()),
             "late": sum(v["late"] for v in s.values()),
             "lateness": percentiles_ms(late), "transit": percentiles_ms(np.array(transit)),
-            "sender_lag": percentiles_ms(np.array(sender_lag))}
+            "sender_lag": percentiles_ms(np.array(sender_lag)),
+            "by_burst": by_burst(stamps, lateness,
+                                 Counter(t for v in s.values() for t in v["event_steps"]))}
 
 
 def floor_deliveries(results: list[dict], t0: float, step_wall: float, delay: int,
@@ -76,9 +99,10 @@ def floor_deliveries(results: list[dict], t0: float, step_wall: float, delay: in
     arrivals held against the deadlines of the run's records (``offsets``: each process's
     phase in wall seconds); a floor's delivery is late when it arrives after its deadline."""
     sent = {r["agent"]: {int(s): w for s, w in r["sent"].items()} for r in results}
-    lateness, transit = [], []
+    lateness, transit, stamps = [], [], []
     for r in results:
         for j, step, arrived in r["arrivals"]:
+            stamps.append(step)
             lateness.append(arrived - (t0 + (step + delay) * step_wall + offsets[r["agent"]]))
             if step in sent.get(j, {}):
                 transit.append(arrived - sent[j][step])
@@ -87,7 +111,8 @@ def floor_deliveries(results: list[dict], t0: float, step_wall: float, delay: in
     return {"events": sum(len(p) for p in sent.values()), "deliveries": late.size,
             "late": int((late > 0).sum()), "after_deadline": int((late > 0).sum()),
             "lateness": percentiles_ms(late), "transit": percentiles_ms(np.array(transit)),
-            "sender_lag": percentiles_ms(np.array(lag))}
+            "sender_lag": percentiles_ms(np.array(lag)),
+            "by_burst": by_burst(stamps, lateness, Counter(s for p in sent.values() for s in p))}
 
 
 def router_split(out: Path, probe: Path) -> dict:

@@ -28,7 +28,8 @@ are held against the same deadlines. A second table gives every load's deliverie
 second, deliveries, late (the agents' count: applied after their due boundary), after the
 deadline (arrival stamp past it), arrival minus deadline over every delivery (p50, p99, max),
 arrival minus publish (p99), the senders' publish lag (p99), and the same for the floor, with
-the agents' late count and p99s as ratios to the floor's (bench/deliveries.py). ``--load
+the agents' late count and p99s as ratios to the floor's (bench/deliveries.py); a third, the
+deliveries after their deadline by the records stamped at their step (``by_burst``). ``--load
 paper`` (``--sizes 6``) is the paper's example over its own 20 s with the sending floor;
 ``--delay D`` sets run.delay of the events and paper scenarios; ``--probe`` puts a client on
 the run's router (bench/probe.py) and splits arrival minus publish at the router's ingress.
@@ -50,7 +51,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from agent.runtime import phase_offset  # noqa: E402
-from bench.deliveries import deliveries, floor_deliveries, router_split  # noqa: E402
+from bench.deliveries import BURST_TOP, deliveries, floor_deliveries, router_split  # noqa: E402
 from bench.loads import Loaded, record_size, with_events  # noqa: E402
 from protocol.reference import simulate  # noqa: E402
 from protocol.scenario import from_mapping  # noqa: E402
@@ -273,6 +274,15 @@ def delivery_row(label: str, d: dict, fd: dict | None) -> str:
             f"{ratio(d['transit']['p99'], fd['transit']['p99']):>6}")
 
 
+def burst_row(label: str, d: dict, fd: dict | None) -> str:
+    """After the deadline / delivered by records stamped at the delivery's step (bench/deliveries.py
+    ``by_burst``), the run's, then its floor's."""
+    def cells(b: dict) -> str:
+        return " ".join(f"{'%d/%d' % (after, delivered):>9}"
+                        for delivered, after in (b.get(k, (0, 0)) for k in range(1, BURST_TOP + 1)))
+    return f"{label:>11} {cells(d['by_burst'])}" + (f" | {cells(fd['by_burst'])}" if fd else "")
+
+
 def scenario_of(N: int, load: str, T: float, rate: float, delay: int | None = None):
     """The scenario text of N agents under ``load`` and, for ``events`` and ``paper``, what the
     floor sends (``delay``: run.delay set to it)."""
@@ -293,7 +303,7 @@ def scenario_of(N: int, load: str, T: float, rate: float, delay: int | None = No
 
 
 def measure_load(N: int, load: str, a: argparse.Namespace, tmp: Path, rows: list[str],
-                 drows: list[str]) -> None:
+                 drows: list[str], brows: list[str]) -> None:
     """``--repeat`` pairs (a run, its floor) of N agents under ``load``; their rows appended."""
     label = f"{N} {load}"
     text, loaded = scenario_of(N, load, a.T, a.rate, a.delay)
@@ -313,6 +323,8 @@ def measure_load(N: int, load: str, a: argparse.Namespace, tmp: Path, rows: list
             rows.append(row(label, pairs[-1], "-"))
             if "deliveries" in r:
                 drows.append(delivery_row(label, r["deliveries"], f.get("deliveries")))
+                if r["deliveries"]["deliveries"]:
+                    brows.append(burst_row(label, r["deliveries"], f.get("deliveries")))
                 print(drows[-1], file=sys.stderr, flush=True)
         print(rows[-1], file=sys.stderr, flush=True)
     best = clean_scale(text, N, [float(s) for s in a.clean.split(",")], T, tmp,
@@ -360,11 +372,11 @@ def main() -> None:
     head = (f"{'N load':>11} {'start s':>8} {'agent us':>9} {'sup us':>7} {'floor us':>9} {'ratio':>6} "
             f"{'overruns':>9} {'per 1000':>9} {'late':>5} {'lag ms':>7} {'=ref':>5} {'lost':>5} "
             f"{'floor ovr':>9} {'clean':>6}")
-    rows, drows = [], []
+    rows, drows, brows = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for N in (int(n) for n in a.sizes.split(",")):
             for load in loads:
-                measure_load(N, load, a, Path(tmp), rows, drows)
+                measure_load(N, load, a, Path(tmp), rows, drows, brows)
     print(f"scale {a.scale:g}, T = {a.T:g} s (paper: its own 20 s), h = {H}"
           + (f", agents and floor under SCHED_FIFO {a.rt_priority}" if a.rt_priority else "")
           + "; CPU per agent-step in us "
@@ -378,6 +390,12 @@ def main() -> None:
           "deadline; then the agents' late and tr p99 over the floor's)")
     print(DELIVERY_HEAD)
     print("\n".join(drows))
+    if brows:
+        ks = " ".join(f"{k if k < BURST_TOP else f'{k}+':>9}" for k in range(1, BURST_TOP + 1))
+        print("\nafter the deadline / delivered, by the records stamped at the delivery's step "
+              "(the run's, then the floor's)")
+        print(f"{'N load':>11} {ks} | {ks}")
+        print("\n".join(brows))
 
 
 if __name__ == "__main__":

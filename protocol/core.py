@@ -126,6 +126,8 @@ class AgentCore:
         self.Y_step = 0
         # Y before the touches of each touched step (and at the oldest kept step)
         self.snaps: dict[int, np.ndarray] = {}
+        # the oldest stamp whose touch Y does not hold yet: the replay waits for a read
+        self.replay_owed: int | None = None
         self.resets: dict[int, dict[int, np.ndarray]] = {}
         # predictor-rebase: the additive reset each own event added to thetahat_i, by step
         self.rebases: dict[int, np.ndarray] = {}
@@ -287,6 +289,7 @@ class AgentCore:
         :meth:`step` drops it then. Planned at once, the arithmetic runs hot. The rule's
         memory is planned along (it is a value: a dropped plan leaves the core's as it was).
         """
+        self._keep_history()  # a quiet agent plans at least every PLAN_STEPS steps
         s, own, net, m = self.s, self.own, self.net, self.maths
         if own.ahead is None:
             return []  # a state-only record is iterated step by step (Track.at)
@@ -364,6 +367,7 @@ class AgentCore:
     def state(self) -> dict:
         """Everything needed to resume this core (the model is rebuilt from the scenario); the
         generator as its state (a tenth of the pickle as a ``Generator``)."""
+        self._sync()
         st = {k: v for k, v in vars(self).items() if k not in _REBUILT}
         st["rng"] = self.rng.bit_generator.state
         return st
@@ -405,6 +409,7 @@ class AgentCore:
 
     def _plant_and_predictors(self) -> None:
         self.plan = []  # advance() and coast(): the planned steps assumed neither
+        self._keep_history()
         z = self._draw() if self.sigma > 0 else None
         self.x = x = self.maths.plant(self.x, self.u, z, self.noise_scale)
         self.s += 1
@@ -438,11 +443,14 @@ class AgentCore:
         """``thetahat_i`` at step ``t >= Y_step`` (no touch after ``Y_step``)."""
         if not self.model.has_theta:
             return np.zeros(0)
+        self._sync()
         return self.net.theta_of(self.k, self.net.advance(self.Y, t - self.Y_step))
 
     def _made_from(self, x) -> tuple | None:
         """The event made ahead, if made from the plan's step ``x`` and today's ``thetahat_i``."""
         made = self.prepared
+        if made is not None:
+            self._sync()  # a record applied since: Y is then another array
         if made is not None and made[0] is x and made[1] is self.Y and made[2] == self.Y_step:
             return made
         return None
@@ -481,7 +489,7 @@ class AgentCore:
             if self._apply(rec):
                 replay_from = rec.step if replay_from is None else min(replay_from, rec.step)
         if replay_from is not None:
-            self._replay(replay_from)
+            self._owe_replay(replay_from)
 
     def _apply(self, rec: Record) -> bool:
         j = rec.agent - 1
@@ -501,7 +509,7 @@ class AgentCore:
             # a reset of this step, so that a later replay keeps it too)
             self.counters.stale += 1
             self.resets.setdefault(self.s, {})[j] = self.predicted(j)
-            self._replay(self.s)
+            self._owe_replay(self.s)
             return False
         return self._owe_reset(rec)
 
@@ -521,9 +529,29 @@ class AgentCore:
         for j, xj in sorted(self.resets.get(t, {}).items()):
             Ym[j] = Ym[self.k] - np.subtract(self.hist_x[t % self.H], xj)
 
+    def _owe_replay(self, start: int) -> None:
+        """The replay from ``start`` owed, made at the next read of ``thetahat_i`` (docs/design.md
+        section 2, "Predictor"): the touches folded in the same order give the same bits, with
+        fewer products when several records wait, and not in the burst of the boundaries that
+        applied them (docs/performance.md, "Late records come with bursts")."""
+        owed = self.replay_owed
+        self.replay_owed = start if owed is None or start < owed else owed
+
+    def _sync(self) -> None:
+        if self.replay_owed is not None:
+            self._replay(self.replay_owed)
+
+    def _keep_history(self) -> None:
+        # a touch reads x at its stamp from the ring of H steps: replay before it turns
+        if self.replay_owed is not None and self.s - self.replay_owed >= self.H - 2 * PLAN_STEPS:
+            self._replay(self.replay_owed)
+
     def _replay(self, start: int) -> None:
         # the predictor is linear: re-running it from the oldest new stamp with every
         # touch in stamp order is exact whatever order the records arrived in
+        owed, self.replay_owed = self.replay_owed, None
+        if owed is not None and owed < start:
+            start = owed
         if start > self.Y_step:
             t0, Y = self.Y_step, self.Y
         else:

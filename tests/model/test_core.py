@@ -52,10 +52,10 @@ def test_neighbors_init_fills_only_in_neighbour_blocks(paper):
     assert np.all(thetas[1][2:] == 0)
 
 
-def _receiver(paper, agent_id=1):
+def _receiver(paper, agent_id=1, **core):
     model = Model(paper)
     thetas, _ = run_handshake(model)
-    cores = [AgentCore(model, i + 1) for i in range(model.N)]
+    cores = [AgentCore(model, i + 1, **core) for i in range(model.N)]
     recs = [c.initial_record(t) for c, t in zip(cores, thetas)]
     me = cores[agent_id - 1]
     for r in recs:
@@ -258,3 +258,70 @@ def test_one_piece_step_equals_advance_then_control_bit_for_bit(name, rule):
         assert sum(map(len, ev0)) >= 20  # the event path ran
     assert ev0 == ev1
     assert np.array_equal(x0, x1)
+
+
+def _quiet_receiver(paper, history: int) -> AgentCore:
+    """Agent 1 of the paper that never fires (its own events would read thetahat_i)."""
+    import dataclasses
+
+    sc = dataclasses.replace(paper, trigger=dataclasses.replace(paper.trigger, c1=1e9))
+    return _receiver(sc, history=history)
+
+
+def _lazy_and_eager(lazy: AgentCore, eager: AgentCore, steps: int, one_piece: bool) -> None:
+    """``steps`` boundaries of both; ``eager`` makes each replay at the boundary it is owed."""
+    for _ in range(steps):
+        for c in (lazy, eager):
+            if one_piece:
+                c.step()
+            else:
+                c.advance()
+                c.control()
+        eager._sync()
+
+
+@pytest.mark.parametrize("one_piece", [False, True])
+def test_replay_waits_for_a_read_and_equals_one_made_at_once(paper, one_piece):
+    # a record applied owes the replay of thetahat_i to its next read; made then, it is the same
+    # bits as made at the boundary, out-of-order and late records included
+    rng = np.random.default_rng(11)
+    lazy = _quiet_receiver(paper, history=1024)
+    eager = copy.deepcopy(lazy)
+    size = lazy.model.theta_size
+
+    def run(steps):
+        _lazy_and_eager(lazy, eager, steps, one_piece)
+
+    run(20)
+    for c in (lazy, eager):
+        c.receive(_fake(5, 1, 20, np.random.default_rng(1), size))
+    run(1)
+    Y = lazy.Y
+    assert lazy.replay_owed == 20 and eager.replay_owed is None
+    run(5)
+    assert lazy.Y is Y  # nothing read it: not replayed yet
+    late, newer = _fake(4, 1, 22, rng, size), _fake(3, 1, 25, rng, size)
+    for c in (lazy, eager):
+        c.receive(newer)
+    run(1)
+    for c in (lazy, eager):
+        c.receive(late)  # stamped before the newer one, applied after it
+    run(2)
+    assert lazy.replay_owed == 20 and lazy.counters.late == 1
+    assert np.array_equal(lazy.theta, eager.theta) and lazy.replay_owed is None
+    assert np.array_equal(lazy.Y, eager.Y) and lazy.Y_step == eager.Y_step
+
+
+@pytest.mark.parametrize("one_piece", [False, True])
+def test_a_replay_owed_is_made_before_its_stamp_leaves_the_history(paper, one_piece):
+    # a touch reads x at its stamp from a ring of H steps: an agent that reads nothing for
+    # longer replays before the ring overwrites it
+    lazy = _quiet_receiver(paper, history=100)
+    eager = copy.deepcopy(lazy)
+    rec = _fake(5, 1, 10, np.random.default_rng(5), lazy.model.theta_size)
+    _lazy_and_eager(lazy, eager, 10, one_piece)
+    lazy.receive(rec)
+    eager.receive(rec)
+    _lazy_and_eager(lazy, eager, 290, one_piece)
+    assert lazy.counters.events == 0 and lazy.counters.applied == 1
+    assert np.array_equal(lazy.theta, eager.theta)
