@@ -484,12 +484,9 @@ class AgentCore:
             return
         self.pending = [r for r in self.pending if r.step > due]
         ready.sort(key=lambda r: (r.step, r.agent))
-        replay_from = None
         for rec in ready:
             if self._apply(rec):
-                replay_from = rec.step if replay_from is None else min(replay_from, rec.step)
-        if replay_from is not None:
-            self._owe_replay(replay_from)
+                self._owe_replay(rec.step)
 
     def _apply(self, rec: Record) -> bool:
         j = rec.agent - 1
@@ -535,7 +532,7 @@ class AgentCore:
         fewer products when several records wait, and not in the burst of the boundaries that
         applied them (docs/performance.md, "Late records come with bursts")."""
         owed = self.replay_owed
-        self.replay_owed = start if owed is None or start < owed else owed
+        self.replay_owed = start if owed is None else min(owed, start)
 
     def _sync(self) -> None:
         if self.replay_owed is not None:
@@ -544,14 +541,13 @@ class AgentCore:
     def _keep_history(self) -> None:
         # a touch reads x at its stamp from the ring of H steps: replay before it turns
         if self.replay_owed is not None and self.s - self.replay_owed >= self.H - 2 * PLAN_STEPS:
-            self._replay(self.replay_owed)
+            self._sync()
 
     def _replay(self, start: int) -> None:
         # the predictor is linear: re-running it from the oldest new stamp with every
         # touch in stamp order is exact whatever order the records arrived in
         owed, self.replay_owed = self.replay_owed, None
-        if owed is not None and owed < start:
-            start = owed
+        start = start if owed is None else min(owed, start)
         if start > self.Y_step:
             t0, Y = self.Y_step, self.Y
         else:
