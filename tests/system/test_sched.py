@@ -28,11 +28,13 @@ def test_priority_out_of_range_names_the_flag(bad):
 
 
 def test_refused_without_the_privilege_says_what_is_needed():
-    # a process with no CAP_SYS_NICE and RLIMIT_RTPRIO 0 (an ordinary user) is refused
+    # a process with no CAP_SYS_NICE and RLIMIT_RTPRIO 0 (an ordinary user) is refused; the
+    # module is imported before the uid drops (a clone in a private folder, as mktemp -d makes,
+    # is not readable by that user)
     code = ("import os, resource, sys; sys.path.insert(0, '.')\n"
+            "from transport import sched\n"
             "resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n"
             "os.getuid() == 0 and os.setuid(65534)\n"
-            "from transport import sched\n"
             "try:\n    sched.check(10)\nexcept ValueError as e:\n    print(e)\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
                          timeout=60)
