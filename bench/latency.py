@@ -36,14 +36,12 @@ import zenoh
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from transport.settings import settings  # noqa: E402
+from transport.config import make_config  # noqa: E402
 
 
 def conf(mode: str, connect=(), listen=()) -> zenoh.Config:
-    c = zenoh.Config()
-    for k, v in settings(mode, connect, listen):
-        c.insert_json5(k, v)
-    return c
+    """The etcnet sessions' settings (transport/settings.py)."""
+    return make_config(mode, connect, listen, None, [])
 
 
 def etcnet_latency(scale: float, T: float) -> tuple[np.ndarray, np.ndarray]:

@@ -24,15 +24,13 @@ import zenoh
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from protocol.wire import keys  # noqa: E402
-from transport.settings import settings  # noqa: E402
+from transport.config import make_config  # noqa: E402
 
 
 def main(endpoint: str, run: str, out: Path) -> None:
     import time
 
-    conf = zenoh.Config()
-    for key, value in settings("client", [endpoint]):
-        conf.insert_json5(key, value)
+    conf = make_config("client", [endpoint], [], None, [])
     zenoh.init_log_from_env_or("error")
     got: list[tuple[float, bytes, float]] = []
     stop = threading.Event()

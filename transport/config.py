@@ -8,7 +8,7 @@ from typing import Sequence
 
 import zenoh
 
-from transport.settings import settings
+from transport.settings import runtime_env, settings
 
 # Zenoh's messages end with the Rust source location, of no use to a user
 _LOCATION = re.compile(r"\s+at /\S+\.rs:\d+\.?")
@@ -31,7 +31,12 @@ def reason(exc: BaseException) -> str:
 
 def make_config(mode: str, connect: Sequence[str], listen: Sequence[str], config_file: str | None,
                 cfg: Sequence[str], extra: Sequence[tuple[str, str]] = ()) -> zenoh.Config:
-    """``-c`` file first, then the defaults and the flags; ValueError names the flag at fault."""
+    """``-c`` file first, then the defaults and the flags; ValueError names the flag at fault.
+
+    Also sets Zenoh's runtime threads for the session to come (:func:`runtime_env`): a
+    process makes its configuration before it opens its first session.
+    """
+    runtime_env()
     try:
         conf = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
     except zenoh.ZError as exc:

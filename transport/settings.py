@@ -7,7 +7,8 @@
 from __future__ import annotations
 
 import json
-from typing import Sequence
+import os
+from typing import MutableMapping, Sequence
 
 # Zenoh's default lease: a process that dies is seen at once by its TCP close, so a short
 # lease buys nothing but keep-alives (CPU while waiting) and false losses on a busy host
@@ -17,6 +18,22 @@ LEASE_MS = 10000
 # kernel zeroes page by page: 1.6 GB in 100 agents at the same instant, more than a second of
 # both cores (docs/performance.md). Records are a few KB and go by TCP across hosts anyway.
 SHARED_MEMORY = "false"
+# Zenoh's rx runtime (2 worker threads by default) handed over to its app runtime, in Zenoh's
+# own ZENOH_RUNTIME syntax: with two rx workers both woke for each message received, about
+# 30 us of CPU each; with the handover a subscriber process spends 18-25 % less CPU a message,
+# and the senders' lag p99 of a 100-agent run was lower in 16 of 17 interleaved pairs
+# (docs/design.md 8.18; docs/performance.md, "Zenoh's rx runtime"; bench/zenoh_runtime.py)
+RUNTIME = "(rx: (handover: app))"
+
+
+def runtime_env(environ: MutableMapping[str, str] = os.environ) -> None:
+    """Set ``ZENOH_RUNTIME`` to :data:`RUNTIME` unless it is set already (the user's wins).
+
+    Zenoh reads it once, when its first runtime starts (the first session opened in the
+    process): :func:`transport.config.make_config` calls this, and every session is opened
+    with a configuration made there.
+    """
+    environ.setdefault("ZENOH_RUNTIME", RUNTIME)
 
 
 def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
