@@ -21,9 +21,12 @@ SHARED_MEMORY = "false"
 # Zenoh's rx runtime (2 worker threads by default) handed over to its app runtime, in Zenoh's
 # own ZENOH_RUNTIME syntax: with two rx workers both woke for each message received, about
 # 30 us of CPU each; with the handover a subscriber process spends 18-25 % less CPU a message,
-# and the senders' lag p99 of a 100-agent run was lower in 16 of 17 interleaved pairs
-# (docs/design.md 8.18; docs/performance.md, "Zenoh's rx runtime"; bench/zenoh_runtime.py)
-RUNTIME = "(rx: (handover: app))"
+# and the senders' lag p99 of a 100-agent run was lower in 16 of 17 interleaved pairs (one app
+# worker). The app runtime gets two workers, as rx had (Zenoh's own example of a handover):
+# with one, a single blocked task can stall every link of the process, and a floor process of
+# bench/scale.py stalled for seconds in 2 of 15 runs so (docs/design.md 8.18; docs/performance.md,
+# "Zenoh's rx runtime"; bench/zenoh_runtime.py)
+RUNTIME = "(rx: (handover: app), app: (worker_threads: 2))"
 
 
 def runtime_env(environ: MutableMapping[str, str] = os.environ) -> None:
