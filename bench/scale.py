@@ -202,7 +202,11 @@ def floor_run(N: int, scale: float, T: float, rt_priority: int = 0, plan: dict |
                 p.kill()
                 p.wait()
         router.terminate()
-        router.wait(timeout=10)
+        try:
+            router.wait(timeout=10)
+        except subprocess.TimeoutExpired:  # stuck in its exit: never left running after the bench
+            router.kill()
+            router.wait()
     agent_steps = N * (b - a) * scale / H
     f = {"agent_us": 1e6 * (c1 - c0) / agent_steps, "router_us": 1e6 * (r1 - r0) / agent_steps,
          "overruns": sum(r["overruns"] for r in results)}
