@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import MutableMapping, Sequence
+from typing import Sequence
 
 # Zenoh's default lease: a process that dies is seen at once by its TCP close, so a short
 # lease buys nothing but keep-alives (CPU while waiting) and false losses on a busy host
@@ -20,7 +20,7 @@ LEASE_MS = 10000
 SHARED_MEMORY = "false"
 # Zenoh's rx runtime (2 worker threads by default) handed over to its app runtime, in Zenoh's
 # own ZENOH_RUNTIME syntax: with two rx workers both woke for each message received, about
-# 30 us of CPU each; with the handover a subscriber process spends 18-25 % less CPU a message,
+# 30 us of CPU each; with the handover a subscriber process spends 19-29 % less CPU a message,
 # and the senders' lag p99 of a 100-agent run was lower in 16 of 17 interleaved pairs (one app
 # worker). The app runtime gets two workers, as rx had (Zenoh's own example of a handover):
 # with one, a single blocked task can stall every link of the process, and a floor process of
@@ -29,14 +29,14 @@ SHARED_MEMORY = "false"
 RUNTIME = "(rx: (handover: app), app: (worker_threads: 2))"
 
 
-def runtime_env(environ: MutableMapping[str, str] = os.environ) -> None:
+def runtime_env() -> None:
     """Set ``ZENOH_RUNTIME`` to :data:`RUNTIME` unless it is set already (the user's wins).
 
     Zenoh reads it once, when its first runtime starts (the first session opened in the
     process): :func:`transport.config.make_config` calls this, and every session is opened
     with a configuration made there.
     """
-    environ.setdefault("ZENOH_RUNTIME", RUNTIME)
+    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
 
 
 def settings(mode: str, connect: Sequence[str] = (), listen: Sequence[str] = (),
