@@ -12,15 +12,18 @@ boundary an agent takes (its quiet steps planned ahead), instead of advance() + 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from protocol.core import AgentCore
-from devkit.graphs import random_digraph
-from protocol.model import Model
-from protocol.reference import run_handshake
-from protocol.scenario import from_mapping
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # devkit/ is the repo's, not installed
+from devkit.graphs import random_digraph  # noqa: E402
+from protocol.core import AgentCore  # noqa: E402
+from protocol.model import Model  # noqa: E402
+from protocol.reference import run_handshake  # noqa: E402
+from protocol.scenario import from_mapping  # noqa: E402
 
 
 def scenario(N: int, rule: str, seed: int = 0):

@@ -22,10 +22,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable, TypeVar
 
-
-from devkit.graphs import random_scenario_text
-
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # devkit/ is the repo's, not installed
+from devkit.graphs import random_scenario_text  # noqa: E402
 # CPU from /proc, for every bench that reads it
 TICKS = os.sysconf("SC_CLK_TCK")
 T_ = TypeVar("T_")

@@ -56,6 +56,7 @@ from bench.loads import Loaded, record_size, with_events  # noqa: E402
 from protocol.reference import simulate  # noqa: E402
 from protocol.scenario import from_mapping  # noqa: E402
 from bench.realtime import paper, random_scenario, run_ns_or_0, when_idle  # noqa: E402
+from devkit.processes import stop  # noqa: E402
 from transport.config import free_port  # noqa: E402
 
 H = 0.01
@@ -197,16 +198,8 @@ def floor_run(N: int, scale: float, T: float, rt_priority: int = 0, plan: dict |
         for p in procs:
             p.wait(timeout=60)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        router.terminate()
-        try:
-            router.wait(timeout=10)
-        except subprocess.TimeoutExpired:  # stuck in its exit: never left running after the bench
-            router.kill()
-            router.wait()
+        stop(procs, 0.0)  # they have exited, unless the bench failed
+        stop([router], 10.0)
     agent_steps = N * (b - a) * scale / H
     f = {"agent_us": 1e6 * (c1 - c0) / agent_steps, "router_us": 1e6 * (r1 - r0) / agent_steps,
          "overruns": sum(r["overruns"] for r in results)}

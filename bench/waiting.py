@@ -2,7 +2,7 @@
 
 Each agent holds an open session, its subscribers and its token, and blocks on its inbound
 queue (agent/inbound.py). CPU time per agent is read at the start and the end of a 5 s window,
-after every agent has joined (its liveliness token is visible): from /proc/<pid>/stat (utime +
+once every agent waits for the supervisor (its claimant token is seen): from /proc/<pid>/stat (utime +
 stime, in clock ticks of 10 ms: one tick over 5 s is already 0.2 %, so a process is charged a
 whole tick whenever it happens to run at one) and from /proc/<pid>/task/*/schedstat (the
 scheduler's run time of every thread, in nanoseconds: the precise figure). Target: at most
@@ -14,6 +14,7 @@ scheduler's run time of every thread, in nanoseconds: the precise figure). Targe
 from __future__ import annotations
 
 import argparse
+import queue
 import subprocess
 import sys
 import tempfile
@@ -26,9 +27,29 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from bench.realtime import TICKS, cpu_seconds, random_scenario, run_ns  # noqa: E402
-from protocol import keys  # noqa: E402
+from devkit.processes import stop  # noqa: E402
+from protocol.wire import keys  # noqa: E402
 from transport.config import free_port, make_config  # noqa: E402
-from transport.liveliness import live_tokens  # noqa: E402
+
+
+def joined(endpoint: str, run: str, n: int, timeout: float = 120.0) -> None:
+    """Return once ``n`` agents wait for the supervisor of ``run``: each holds its claimant
+    token until one comes (agent/ids.py), seen here as it is declared."""
+    seen: queue.SimpleQueue = queue.SimpleQueue()
+    with zenoh.open(make_config("client", [endpoint], [], None, [])) as s:
+        sub = s.liveliness().declare_subscriber(keys.all_claimants(run), lambda smp: seen.put(
+            (str(smp.key_expr), smp.kind == zenoh.SampleKind.PUT)), history=True)
+        try:
+            tokens: set[str] = set()
+            deadline = time.monotonic() + timeout
+            while len(tokens) < n:
+                try:
+                    key, put = seen.get(timeout=max(0.0, deadline - time.monotonic()))
+                except queue.Empty:
+                    raise SystemExit(f"{len(tokens)} of {n} agents waiting within {timeout:g} s")
+                (tokens.add if put else tokens.discard)(key)
+        finally:
+            sub.undeclare()  # a callback subscriber left declared hangs the session's close
 
 
 def main() -> None:
@@ -48,12 +69,7 @@ def main() -> None:
                                         "--run", run, "-e", endpoint], cwd=REPO,
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                       for i in range(1, a.agents + 1)]
-            with zenoh.open(make_config("client", [endpoint], [], None, [])) as s:
-                deadline = time.monotonic() + 120
-                while len(live_tokens(s, keys.all_agents(run, "alive"))) < a.agents:
-                    if time.monotonic() > deadline:
-                        raise SystemExit("agents did not all join within 120 s")
-                    time.sleep(0.5)  # a bench waiting for setup, not a waiting phase of ours
+            joined(endpoint, run, a.agents)
             time.sleep(1.0)  # let the joins' own work settle before the window
             agents = procs[1:]
             before = {p.pid: (cpu_seconds(p.pid), cpu_seconds(p.pid, True)) for p in agents}
@@ -74,13 +90,7 @@ def main() -> None:
             print(f"(clock tick {1000 / TICKS:.0f} ms: one tick over the window is "
                   f"{100 / TICKS / wall:.2f} %)")
         finally:
-            for p in procs:
-                p.terminate()
-            for p in procs:
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+            stop(procs, 10.0)
 
 
 if __name__ == "__main__":

@@ -7,12 +7,12 @@ here is removed by :meth:`Namespaces.close`, also after a failure.
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import IO, Sequence
 
+from devkit.processes import stop
 from transport.settings import agent_user
 from supervisor.credentials import make_secrets
 
@@ -99,15 +99,7 @@ class Namespaces:
                        text=True, check=True, capture_output=True, timeout=20)
 
     def close(self) -> None:
-        for p in self.procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in self.procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5)
+        stop(self.procs, 5.0)
         for ns in reversed(self.made):
             subprocess.run(["ip", "netns", "delete", ns], capture_output=True, timeout=20)
 
