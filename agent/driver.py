@@ -94,7 +94,10 @@ def _running(rt: AgentRuntime, inbound: Inbound) -> None:
     let pass are taken first (``catch_up``), each exactly as at its deadline. A record that
     comes during such a wait is held until the first boundary after its arrival, the one it
     would have woken the agent for anyway (:meth:`AgentRuntime.deadline_after`), and taken
-    there with everything else: one wake-up a record, not two.
+    there with everything else: one wake-up a record, not two. Before an own event whose
+    record is made ahead, it waits on the queue too, and a record is taken as it comes: one due
+    at the event is applied then and the record made again, not in the event's deadline
+    (``AgentCore.apply_ahead``).
     """
     monotonic, q, take, catch_up = rt.clk.monotonic, inbound.q, rt.take, rt.catch_up
     held: list = []  # records that came during a wait, in arrival order
@@ -111,13 +114,13 @@ def _running(rt: AgentRuntime, inbound: Inbound) -> None:
         if held and held_until < wake:
             wake = held_until
         left = wake - monotonic()
-        if left > 0 and wake > due:
+        if left > 0 and (wake > due or rt.event_made()):
             try:  # a stop (message or signal: its handler puts on the queue) wakes it at once
                 item = q.get(timeout=left if left < MAX_WAIT_S else MAX_WAIT_S)
             except queue.Empty:
                 pass
             else:
-                if item.tag == "event":
+                if item.tag == "event" and wake > due:
                     if not held:
                         held_until = rt.deadline_after(item.at)
                     held.append(item)

@@ -222,6 +222,11 @@ class AgentRuntime:
                     s + CHECKPOINT_EVERY - (s - self.ckpt_phase) % CHECKPOINT_EVERY)
         return max(w, s + 1)
 
+    def event_made(self) -> bool:
+        """Whether the next boundary is an own event whose record is made (:meth:`_wake_step`):
+        a record due there is best taken as it arrives (``AgentCore.apply_ahead``)."""
+        return self.out.made is not None
+
     def catch_up(self, at: float = 0.0, mono: float | None = None) -> bool:
         """Before an item that arrived at wall time ``at`` (0: now, or monotonic ``mono``) is
         taken, the boundaries the driver let pass (:meth:`next_wake`) whose deadline came before
@@ -468,6 +473,8 @@ class AgentRuntime:
                 self._initial_held()
             return
         self.core.receive(ev.record())
+        if self.phase is Phase.RUNNING and self.out.made is not None:
+            self.core.apply_ahead()  # the own event next: its record made again before it
         taken = self.clk.time()
         self.book.recv_wall.append((ev.agent, ev.seq, item.at or taken, taken))
 

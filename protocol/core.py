@@ -68,6 +68,7 @@ class Counters:
     applied: int = 0
     event_steps: list[int] = field(default_factory=list)
     made_ahead: int = 0  # events whose record was made at the boundary before (not reported)
+    applied_ahead: int = 0  # records applied before the event boundary they were due at (same)
 
 
 class AgentCore:
@@ -277,6 +278,33 @@ class AgentCore:
         rec = Record(self.id, self.seq + 1, t, np.array(x, dtype=float), self._theta_at(t))
         self.prepared = (x, self.Y, self.Y_step, rec, self._track(rec))
         return rec
+
+    def apply_ahead(self) -> bool:
+        """The records waiting for the next boundary, applied now, when that boundary is an
+        own event made ahead (:meth:`prepare_event`); whether they were.
+
+        That boundary applies them before its trigger, and under the built-in trigger (the own
+        error against a threshold of time) they change neither its state nor its decision,
+        only its record's ``thetahat_i`` and the control after it. Applied now, the record is
+        made again before the deadline (at the runtime's next :meth:`prepare_event`), and only
+        the sending is left there; taken at the deadline, they made the sender publish 0.4 ms
+        later at the median (docs/performance.md). Only records due exactly there (stamped
+        ``s + 1 - delay``, so never late): any other waiting leaves them all to the boundary.
+        """
+        plan, due = self.plan, self.s + 1 - self.delay
+        if (self.prepared is None or self.decide is not None or self.delay < 1 or not self.pending
+                or len(plan) != 1 or plan[0][3] is not None
+                or any(r.step != due for r in self.pending)):
+            return False
+        before, applied = dict(self.recv), len(self.pending)
+        self._apply_due(due)
+        replaced = {j: tr for j, tr in self.recv.items() if tr is not before.get(j)}
+        x, err, thr, u, moved, memory = plan[0]
+        if moved is not None and replaced:
+            # the plan moved the old tracks on to the boundary's block: the new ones stand
+            plan[0] = (x, err, thr, u, (moved[0], {**moved[1], **replaced}), memory)
+        self.counters.applied_ahead += applied
+        return True
 
     def _plan(self) -> list:
         """The next quiet steps, last first: ``(x, ||e||, threshold, u, moved, memory)`` each.

@@ -133,12 +133,36 @@ def test_boundaries_let_pass_and_caught_up_change_nothing(paper, rule, steps_lat
     if steps_late:
         assert sum(s.late for s in _summaries(net).values()) > 0
     made = sum(rt.core.counters.made_ahead for rt in net.runtimes.values())
+    ahead = sum(rt.core.counters.applied_ahead for rt in net.runtimes.values())
     if rule == "predictor":
         # most events were made at the boundary before (those a record came between, anew)
         events = sum(rt.core.counters.events for rt in net.runtimes.values())
         assert 0.5 * events < made <= events, (made, events)
-    elif rule in ("zero-input", "predictor-rebase"):
+        # on time, some records came between the two and were applied before the event (the
+        # record made again there); late ones never are
+        assert (ahead > 0) if not steps_late else (ahead == 0), ahead
+    else:
+        assert ahead == 0  # not made ahead, or a rule that reads its neighbours at the event
+    if rule in ("zero-input", "predictor-rebase"):
         assert made == 0  # nothing planned, or a re-base at the event: made at the boundary
+
+
+@pytest.mark.parametrize("steps_late", [0, 0.3])
+def test_records_applied_before_an_own_event_change_nothing(tmp_path, steps_late):
+    # 20 agents, about two events an agent a second: records that come between the boundary
+    # that made an event ahead and the event are applied there (AgentCore.apply_ahead), the
+    # record made again; every state, error and event is the reference's all the same
+    path = tmp_path / "r20.toml"
+    path.write_text(random_scenario_text(20, 4.0, seed=3, c1=0.002))
+    sc = load(path)
+    net = _net(sc, wake=True)
+    _start(net)
+    net.latency = steps_late * sc.run.h / SCALE
+    net.run()
+    _assert_reference(net)
+    ahead = sum(rt.core.counters.applied_ahead for rt in net.runtimes.values())
+    events = sum(rt.core.counters.events for rt in net.runtimes.values())
+    assert events > 200 and ahead > 5, (events, ahead)
 
 
 def test_every_step_lets_no_boundary_pass(paper):
