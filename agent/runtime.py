@@ -409,6 +409,8 @@ class AgentRuntime:
         rec = core.step()
         if rec is not None:
             self.out.record(rec)
+        else:
+            self.out.made = None  # made ahead for an event a rule then did not fire (event_made)
         self.book.step(core)
         if self.ckpt is not None:
             self._checkpoint(sent=rec is not None)
