@@ -475,7 +475,7 @@ class AgentRuntime:
                 self._initial_held()
             return
         self.core.receive(ev.record())
-        if self.phase is Phase.RUNNING and self.out.made is not None:
+        if self.phase is Phase.RUNNING and self.event_made():
             self.core.apply_ahead()  # the own event next: its record made again before it
         taken = self.clk.time()
         self.book.recv_wall.append((ev.agent, ev.seq, item.at or taken, taken))

@@ -30,6 +30,7 @@ from bench.realtime import TICKS, cpu_seconds, random_scenario, run_ns  # noqa: 
 from devkit.processes import stop  # noqa: E402
 from protocol.wire import keys  # noqa: E402
 from transport.config import free_port, make_config  # noqa: E402
+from transport.samples import liveliness  # noqa: E402
 
 
 def joined(endpoint: str, run: str, n: int, timeout: float = 120.0) -> None:
@@ -37,8 +38,8 @@ def joined(endpoint: str, run: str, n: int, timeout: float = 120.0) -> None:
     token until one comes (agent/ids.py), seen here as it is declared."""
     seen: queue.SimpleQueue = queue.SimpleQueue()
     with zenoh.open(make_config("client", [endpoint], [], None, [])) as s:
-        sub = s.liveliness().declare_subscriber(keys.all_claimants(run), lambda smp: seen.put(
-            (str(smp.key_expr), smp.kind == zenoh.SampleKind.PUT)), history=True)
+        sub = s.liveliness().declare_subscriber(keys.all_claimants(run),
+                                                lambda smp: seen.put(liveliness(smp)), history=True)
         try:
             tokens: set[str] = set()
             deadline = time.monotonic() + timeout

@@ -28,6 +28,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from transport.config import free_port, make_config  # noqa: E402
+from transport.samples import payload  # noqa: E402
 
 ZENOH_DEFAULT = "(rx: (worker_threads: 2))"
 PAD = b"x" * 1600
@@ -58,7 +59,7 @@ def subscriber(port: int, n: int, router_pid: int) -> None:
     import zenoh
     q: queue.SimpleQueue = queue.SimpleQueue()
     with zenoh.open(make_config("client", [f"tcp/127.0.0.1:{port}"], [], None, [])) as s:
-        sub = s.declare_subscriber("bench/rec", lambda smp: q.put((smp.payload.to_bytes(), time.time())))
+        sub = s.declare_subscriber("bench/rec", lambda smp: q.put((payload(smp), time.time())))
         token = s.liveliness().declare_token("bench/ready")
         lat = []
         for k in range(n):
