@@ -53,8 +53,9 @@ def parser() -> OneLineParser:
                    help="wake at every boundary, even one with nothing to do (a plant read every "
                         "step); by default such boundaries are taken late, together")
     p.add_argument("--rt-priority", type=integer(1), default=0, metavar="P",
-                   help="run the real-time phase under SCHED_FIFO at priority P (1-99; root or "
-                        "CAP_SYS_NICE)")
+                   help="the real-time phase's record path under SCHED_FIFO: Zenoh's threads "
+                        "at P (1-99; root or CAP_SYS_NICE), the main thread at P - 1 from the "
+                        "wake before an own event to its send")
     add_zenoh_flags(p)
     return p
 

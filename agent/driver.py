@@ -34,8 +34,9 @@ SWITCH_INTERVAL_S = 0.0005
 
 
 def drive(rt: AgentRuntime, inbound: Inbound, rt_priority: int = 0) -> None:
-    """Run ``rt`` until it is stopped; ``rt_priority``: the real-time phase's threads under
-    ``SCHED_FIFO`` at this priority (0: the default scheduler throughout)."""
+    """Run ``rt`` until it is stopped; ``rt_priority``: the record's path in the real-time
+    phase under ``SCHED_FIFO`` at this priority (:func:`_realtime`; 0: the default scheduler
+    throughout)."""
     rt.begin()
     collected = False
     try:
@@ -67,26 +68,57 @@ def _settle_heap() -> None:
 
 
 def _realtime(rt: AgentRuntime, inbound: Inbound, rt_priority: int) -> None:
-    """The boundaries, under ``SCHED_FIFO`` if asked: from the rehearsal to the last step
-    (the summaries after it, 65 KB each at N = 100, go out under the default scheduler, so
-    that they cannot keep the supervisor from its core)."""
+    """The boundaries, from the rehearsal to the last step; with ``rt_priority``, the record's
+    path under ``SCHED_FIFO`` (transport/sched.py): every thread but this one at that priority,
+    this one just below it from the wake before an own event made ahead to its send. The
+    summaries after it (65 KB each at N = 100) go out under the default scheduler, so that they
+    cannot keep the supervisor from its core."""
+    boost = None
     if rt_priority:
-        sched.realtime(rt_priority)
-        rt.say(f"real-time phase under SCHED_FIFO at priority {rt_priority}")
+        n = sched.others(rt_priority)
+        boost = _Boost(sched.sender_priority(rt_priority))
+        rt.after_send = boost.down
+        rt.say(f"real-time phase: {n} transport threads under SCHED_FIFO at priority "
+               f"{rt_priority}, the sender at {boost.priority} from the wake before an own event")
     # a record's callback needs the GIL to stamp and queue it: while the main thread plans or
     # catches up (up to a millisecond or two), it would wait up to the default 5 ms switch
     # interval, more than the window of a step at scale 4 (docs/performance.md)
     interval = sys.getswitchinterval()
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     try:
-        _running(rt, inbound)
+        _running(rt, inbound, boost)
     finally:
         sys.setswitchinterval(interval)
-        if rt_priority:
+        if boost is not None:
+            rt.after_send = _nothing
             sched.ordinary()
 
 
-def _running(rt: AgentRuntime, inbound: Inbound) -> None:
+def _nothing() -> None:
+    pass
+
+
+class _Boost:
+    """The main thread under ``SCHED_FIFO`` at ``priority`` while an own event's record, made
+    ahead, waits for its deadline (``up``), and back once it is handed over (``down``, the
+    runtime's ``after_send``): the send does not wait behind the other agents' boundaries, and
+    the plan after it does not run ahead of them."""
+
+    def __init__(self, priority: int) -> None:
+        self.priority, self.on = priority, False
+
+    def up(self) -> None:
+        if not self.on:
+            sched.this_thread(self.priority)
+            self.on = True
+
+    def down(self) -> None:
+        if self.on:
+            sched.this_thread(0)
+            self.on = False
+
+
+def _running(rt: AgentRuntime, inbound: Inbound, boost: _Boost | None = None) -> None:
     """Boundaries: sleep to the next deadline, take what arrived, act on the time.
 
     When the coming boundaries have nothing to do (:meth:`AgentRuntime.next_wake`), wait on
@@ -110,7 +142,12 @@ def _running(rt: AgentRuntime, inbound: Inbound) -> None:
         held.clear()
 
     while rt.phase is Phase.RUNNING:
-        due, wake = rt.next_deadline(), rt.next_wake()
+        due, wake = rt.next_deadline(), rt.next_wake()  # next_wake makes an own event ahead
+        if boost is not None:
+            if rt.event_made():
+                boost.up()
+            else:
+                boost.down()
         if held and held_until < wake:
             wake = held_until
         left = wake - monotonic()

@@ -142,6 +142,8 @@ class AgentRuntime:
         self.let_pass = 0  # boundaries taken after their deadline, having nothing to do
         self.twin: AgentCore | None = None
         self.ignored_controls = 0
+        # called once each record is handed to the transport (the driver's boost ends there)
+        self.after_send: Callable[[], None] = lambda: None
         self.relays: list = []
         self.hs: Handshake | None = None
         self.offset = 0.0  # wall seconds after each deadline it takes its boundary (phase_offset)
@@ -151,7 +153,7 @@ class AgentRuntime:
         self.state = AgentState(
             self.id, self.run, model, self.S, core, inbox, Logbook(self.S, core),
             Publisher(self.link, self.run, self.id, clock.time, self._note_before_send,
-                      self._checkpoint_after_send),
+                      self._after_send),
             Refetcher(lambda j, first: self.link.fetch(j, first), clock.monotonic),
             Watch(self.neighbours, clock.monotonic), ckpt,
             missing_initial=set(self.neighbours))
@@ -180,8 +182,8 @@ class AgentRuntime:
         """Monotonic time the driver may wait to when nothing arrives: :meth:`next_deadline`,
         or a later boundary's when the ones before it have nothing to do.
 
-        A boundary with nothing to do is a quiet step the core knows ahead (no record waits,
-        no own event, no telemetry sample, checkpoint or the last step): the driver takes it
+        A boundary with nothing to do is a quiet step the core knows ahead (no record due, no
+        own event, no telemetry sample, checkpoint or the last step): the driver takes it
         late, with the next one that has something to do, or when an item arrives, first
         (:meth:`catch_up`). Its results are the same; only its deadline is gone (such a
         boundary is never an overrun). A waiting agent costs nothing, and at 100 agents a
@@ -211,6 +213,8 @@ class AgentRuntime:
             # the sending is left at its deadline (a step that made its record there woke cold
             # and took 0.3-0.4 ms to send it at N = 6: docs/performance.md)
             rec = self.core.prepare_event()
+            if rec is not None and self.core.pending and self.core.apply_ahead():
+                rec = self.core.prepare_event()  # records due at the event came first: made again
             if rec is not None:
                 self.out.prepare(rec)
         every, lag = self.telemetry_every, self.telemetry_lag
@@ -568,7 +572,8 @@ class AgentRuntime:
             # on disk before it is sent: a restarted agent must never reuse its sequence number
             self.ckpt.sending(self.run, seq, payload)
 
-    def _checkpoint_after_send(self) -> None:
+    def _after_send(self) -> None:
+        self.after_send()
         if self.ckpt is not None and self.t0 and self.ckpt_owed is None:
             self.ckpt_owed = self.core.s  # the state with the record sent, at the next boundary
 

@@ -36,7 +36,8 @@ from transport import sched  # noqa: E402
 def main(agent: int, n: int, endpoint: str, t0: float | None, steps: int, period: float,
          rt_priority: int = 0, plan: Path | None = None) -> dict:
     """Run the loop from wall time ``t0`` for ``steps`` steps of ``period`` seconds
-    (``rt_priority``: every thread under SCHED_FIFO at it once the session is open, as an
+    (``rt_priority``: once the session is open, every thread but the main one under
+    SCHED_FIFO at it, and the main one just below from the wake before a put to the put, as an
     agent's real-time phase with ``--rt-priority``; ``t0`` None: :func:`start_at`)."""
     import zenoh
 
@@ -56,7 +57,7 @@ def main(agent: int, n: int, endpoint: str, t0: float | None, steps: int, period
         subs = [session.declare_subscriber(f"floor/{(agent + k) % n + 1}") for k in range(3)]
         t0 = start_at(t0)
         if rt_priority:
-            sched.realtime(rt_priority)
+            sched.others(rt_priority)
         for s in range(1, steps + 1):
             deadline = t0 + s * period
             delay = deadline - time.time()
@@ -105,9 +106,12 @@ def sending(session, agent: int, plan: dict, t0: float | None, steps: int, perio
     x = np.array([1.0, 0.0])
     overruns, sent = 0, {}
     t0 = start_at(t0)
-    if rt_priority:
-        sched.realtime(rt_priority)
+    if rt_priority:  # as an agent's real-time phase (agent/driver.py _realtime)
+        sched.others(rt_priority)
+    boost = sched.sender_priority(rt_priority) if rt_priority else 0
     for s in range(1, steps + 1):
+        if boost and s in events:  # up from the wake before its put, as an agent's main thread
+            sched.this_thread(boost)
         deadline = t0 + s * period + offset
         delay = deadline - time.time()
         if delay > 0:
@@ -118,6 +122,8 @@ def sending(session, agent: int, plan: dict, t0: float | None, steps: int, perio
         if s in events:
             sent[s] = time.time()  # as agent/publishing.py: the instant it is handed over
             session.put(key, struct.pack("<ii", agent, s).ljust(size, b"\0"), **PUT)
+            if boost:
+                sched.this_thread(0)
     time.sleep(0.2 + 10 * period)  # the last puts on their way (a bench, not a test)
     for sub in subs:
         sub.undeclare()

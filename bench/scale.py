@@ -15,8 +15,10 @@ With ``--clean``, each N is also run at those scales until the first with an ove
 record, to give the largest clean scale. With ``--repeat R``, each N runs R pairs (a real run,
 then its floor), every pair on its own row, and a median row after them (this machine's CPU
 per step moves by up to 2x from one minute to the next, the floor's as much as the runs').
-With ``--rt-priority P``, the agents' real-time phase (``etcnet run --rt-priority P``) and the
-floor processes run under SCHED_FIFO at P.
+With ``--rt-priority P``, the run is ``etcnet run --rt-priority P`` (the records' path under
+SCHED_FIFO: transport/sched.py) and the floor does the same: its processes' Zenoh and callback
+threads and its router's Zenoh threads at P, a process's main thread at P - 1 from the wake
+before a put to the put.
 
 ``--load`` says which scenario families run per N: ``quiet`` (the above: few or no events in
 T) and ``events`` (a random digraph of N agents whose threshold gives about ``--rate`` events
@@ -163,7 +165,8 @@ def floor_plan(loaded, scale: float) -> dict:
 def floor_run(N: int, scale: float, T: float, rt_priority: int = 0, plan: dict | None = None,
               tmp: Path | None = None) -> dict:
     port = free_port()
-    router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", f"tcp/127.0.0.1:{port}"],
+    router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l", f"tcp/127.0.0.1:{port}",
+                               *(["--rt-priority", str(rt_priority)] if rt_priority else [])],
                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO)
     procs: list[subprocess.Popen] = []
     try:

@@ -1,6 +1,7 @@
 """Soak: a long real run with events; memory, CPU, late records and overruns minute by minute.
 
 Usage: python bench/soak.py [--N 50] [--minutes 10] [--scale 1] [--rate 1.5] [--every 10]
+                            [--rt-priority P]
 
 One ``etcnet run`` of a random digraph of N agents with about ``--rate`` events per agent per
 second (bench/loads.py; c1 found on a 60 s reference run and kept for the whole horizon: the
@@ -9,6 +10,7 @@ of every agent and of the supervisor (with its embedded router) is read from /pr
 CPU from schedstat. Per minute: CPU per agent-step (agents, supervisor), and from the agents'
 telemetry (its counters, cumulative) late records and overruns. At the end: every process's
 RSS growth after the first minute (limit 5 %), agents lost, events equal to the reference.
+With ``--rt-priority P`` the run is ``etcnet run --rt-priority P`` (transport/sched.py).
 """
 
 from __future__ import annotations
@@ -84,13 +86,17 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--rate", type=float, default=1.5)
     ap.add_argument("--every", type=float, default=10.0, help="seconds between two samples")
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="P",
+                    help="etcnet run --rt-priority P (root or CAP_SYS_NICE)")
     a = ap.parse_args()
     T = 60.0 * a.minutes * a.scale
     with tempfile.TemporaryDirectory() as tmp:
         sc, out = Path(tmp) / "soak.toml", Path(tmp) / "run"
         sc.write_text(scenario(a.N, T, a.rate))
         sup = subprocess.Popen([sys.executable, "-m", "supervisor", "run", str(sc), "--scale",
-                                str(a.scale), "--out", str(out)], stdout=subprocess.DEVNULL,
+                                str(a.scale), "--out", str(out),
+                                *(["--rt-priority", str(a.rt_priority)] if a.rt_priority else [])],
+                               stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE, text=True, cwd=REPO)
         t0, pids = None, {}
         log = out / "log.txt"

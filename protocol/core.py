@@ -69,6 +69,7 @@ class Counters:
     event_steps: list[int] = field(default_factory=list)
     made_ahead: int = 0  # events whose record was made at the boundary before (not reported)
     applied_ahead: int = 0  # records applied before the event boundary they were due at (same)
+    planned_waiting: int = 0  # steps taken from the plan while a record waited for a later one
 
 
 class AgentCore:
@@ -201,10 +202,13 @@ class AgentCore:
         between the two). A quiet step of the float arithmetic is done in one piece
         (:meth:`_quiet`), with the very same operations in the same order.
         """
-        # the one-piece step is the float arithmetic's (a rule with records carrying thetahat)
-        if self.maths.floats and not self.pending:
+        # the one-piece step is the float arithmetic's (a rule with records carrying thetahat);
+        # a record waiting for a later boundary changes nothing at this one
+        if self.maths.floats and (not self.pending or self._known_before_due() > 0):
             quiet = self._quiet()
             if quiet is not None:
+                if self.pending:
+                    self.counters.planned_waiting += 1
                 return quiet or None
         rec = self.advance()  # drops the plan: a record applied changes every planned step
         self.control()
@@ -247,14 +251,32 @@ class AgentCore:
         """``(L, event)``: the next L boundaries are known now, if no record comes (planned
         now if need be), the L-th an event if ``event``; ``(0, False)`` when nothing is.
 
-        Nothing is planned ahead with a disturbance (its draws must follow the steps taken)
-        or while a record waits: the runtime then takes every boundary at its deadline.
+        Nothing is planned ahead with a disturbance (its draws must follow the steps taken).
+        A record waiting is applied at its due boundary and drops the plan there: only the
+        boundaries before it are known, none when one is late. When it is due at the next
+        boundary, that one is known only if it is an own event under the built-in trigger,
+        whose state and decision such a record does not change (:meth:`apply_ahead`).
         """
-        if not self.maths.floats or self.pending or self.sigma > 0:
+        if not self.maths.floats or self.sigma > 0:
+            return 0, False
+        before = self._known_before_due() if self.pending else PLAN_STEPS
+        if before < 0 or (before == 0 and self.decide is not None):
             return 0, False
         if not self.plan:
-            self.plan = self._plan()
-        return len(self.plan), bool(self.plan) and self.plan[0][3] is None
+            # no further than the waiting record's boundary (+1: a plan that ends at an event
+            # says so at its last step): its application drops the plan there
+            self.plan = self._plan(before + 1 if self.pending else PLAN_STEPS)
+        event = bool(self.plan) and self.plan[0][3] is None
+        if before == 0:
+            return (1, True) if event and len(self.plan) == 1 else (0, False)
+        if before < len(self.plan):
+            return before, False  # a plan's only event is its last step
+        return len(self.plan), event
+
+    def _known_before_due(self) -> int:
+        """The boundaries before the first at which a waiting record is due: a record stamped
+        k is applied at boundary ``k + delay`` (:meth:`advance`), and one late at the next."""
+        return min(r.step for r in self.pending) + self.delay - self.s - 1
 
     def prepare_event(self) -> Record | None:
         """The record of the next boundary, made now if it is a planned own event: the record
@@ -289,15 +311,17 @@ class AgentCore:
         made again before the deadline (at the runtime's next :meth:`prepare_event`), and only
         the sending is left there; taken at the deadline, they made the sender publish 0.4 ms
         later at the median (docs/performance.md). Only records due exactly there (stamped
-        ``s + 1 - delay``, so never late): any other waiting leaves them all to the boundary.
+        ``s + 1 - delay``); those due later wait for their boundaries, and a late one leaves
+        them all to the boundary.
         """
         plan, due = self.plan, self.s + 1 - self.delay
         if (self.prepared is None or self.decide is not None or self.delay < 1 or not self.pending
                 or len(plan) != 1 or plan[0][3] is not None
-                or any(r.step != due for r in self.pending)):
+                or min(r.step for r in self.pending) != due):
             return False
-        before, applied = dict(self.recv), len(self.pending)
+        before, waiting = dict(self.recv), len(self.pending)
         self._apply_due(due)
+        applied = waiting - len(self.pending)
         replaced = {j: tr for j, tr in self.recv.items() if tr is not before.get(j)}
         x, err, thr, u, moved, memory = plan[0]
         if moved is not None and replaced:
@@ -306,11 +330,12 @@ class AgentCore:
         self.counters.applied_ahead += applied
         return True
 
-    def _plan(self) -> list:
+    def _plan(self, limit: int = PLAN_STEPS) -> list:
         """The next quiet steps, last first: ``(x, ||e||, threshold, u, moved, memory)`` each.
 
-        Up to :data:`PLAN_STEPS` (one with a disturbance, whose draws must follow the steps
-        taken), ending at an event (its ``u`` None: it comes from the new record). A track
+        Up to :data:`PLAN_STEPS` and ``limit`` (one with a disturbance, whose draws must follow
+        the steps taken; a record's due boundary with one waiting, where it drops the plan),
+        ending at an event (its ``u`` None: it comes from the new record). A track
         that leaves its block moves to the next one in the plan only (``moved``: the own
         track and the received ones of that step, installed when the step is taken), so a
         plan dropped by a record leaves the core as it was. Valid while no record is applied:
@@ -327,7 +352,7 @@ class AgentCore:
         decide, memory, noisy = self.decide, self.memory, self.sigma > 0
         # plans end on a grid of PLAN_STEPS with a phase per agent: planned (and let pass)
         # at the same steps, N agents woke together to plan, a burst every PLAN_STEPS steps
-        length = 1 if noisy else (self.plan_phase - s - 1) % PLAN_STEPS + 1
+        length = 1 if noisy else min((self.plan_phase - s - 1) % PLAN_STEPS + 1, limit)
         def blocks(own, tracks) -> tuple[list, int]:
             # the weights with their tracks in the weights' order (the sum's order), and the
             # last step of the blocks: looked up once per block, not per planned step

@@ -37,6 +37,7 @@ from supervisor.runfolder.recorder import Recorder
 from supervisor.runfolder.report import write_outputs
 from supervisor.runfolder.result import RunResult
 from supervisor.credentials import Secrets
+from transport import sched
 from transport.supervisor_link import SupervisorLink
 
 Item = tuple[str, str, Any]
@@ -73,6 +74,7 @@ class RunOptions:
     client: bool = False
     restart: bool = False
     launcher: str = "fork"
+    rt_priority: int = 0  # its Zenoh threads under SCHED_FIFO at it from the start (0: off)
 
 
 @dataclass
@@ -194,9 +196,18 @@ class Supervisor:
         self.rec.log(f"start: t0 = {self.p.t0:.3f}, scale {self.opts.scale:g}")
         self._control(Start(self.p.t0, self.opts.scale))
         self.fleet.start()
+        if self.opts.rt_priority:
+            # the router's threads (or the client session's) are on every record's path
+            # (transport/sched.py); the supervisor's Python threads are not
+            n = sched.zenoh_threads(self.opts.rt_priority)
+            self.rec.log(f"{n} Zenoh threads under SCHED_FIFO at priority {self.opts.rt_priority}")
         if self.fault is not None:
             self.fault()
-        self._monitor()
+        try:
+            self._monitor()
+        finally:
+            if self.opts.rt_priority:
+                sched.ordinary()
 
     def _ended(self, ending: str, detail: str, exc: BaseException) -> None:
         """Record the first way the run ended (a later error while stopping is only logged)."""

@@ -12,6 +12,7 @@ from transport.config import make_config
 from transport.session import open_session, quiet_logs
 from transport.flags import ZenohFlags
 from transport.supervisor_link import RouterPresence
+from transport import sched
 from transport.title import set_title
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
@@ -25,9 +26,10 @@ def secrets_for(folder: Path, agents: int | None) -> Secrets:
 
 
 def route(flags: ZenohFlags, secure: Path | None = None, agents: int | None = None,
-          exit_after_run: str | None = None) -> None:
+          exit_after_run: str | None = None, rt_priority: int = 0) -> None:
     """Route until SIGTERM or SIGINT (or the end of run ``exit_after_run``); agents and
-    supervisors connect with ``-e``; ``flags.connect`` joins other routers."""
+    supervisors connect with ``-e``; ``flags.connect`` joins other routers; ``rt_priority``:
+    its Zenoh threads under SCHED_FIFO at it (transport/sched.py)."""
     listen = list(flags.listen) or [DEFAULT_LISTEN]
     set_title(f"router {' '.join(listen)}" + (f" for run {exit_after_run}" if exit_after_run else ""))
     extra = tls(flags.tls_ca, flags.tls_cert, flags.tls_key)
@@ -47,9 +49,24 @@ def route(flags: ZenohFlags, secure: Path | None = None, agents: int | None = No
         presence = RouterPresence(session, run, lambda: _exit(run, done))
         peers = f"; connected to {', '.join(flags.connect)}" if flags.connect else ""
         print(f"etcnet router: listening on {', '.join(listen)}{peers}", flush=True)
+        if rt_priority:
+            _keep_fifo(rt_priority, done)
         done.wait()
         presence.close()
     print("etcnet router: stopped", flush=True)
+
+
+def _keep_fifo(priority: int, done: threading.Event) -> None:
+    """Zenoh's threads under ``SCHED_FIFO`` at ``priority``, again each second until ``done``:
+    some of its runtimes start their threads with the first link (transport/sched.py)."""
+    seen = 0
+    while not done.is_set():
+        n = sched.zenoh_threads(priority)
+        if n != seen:
+            print(f"etcnet router: {n} Zenoh threads under SCHED_FIFO at priority {priority}",
+                  flush=True)
+            seen = n
+        done.wait(1.0)
 
 
 def _exit(run: str, done: threading.Event) -> None:

@@ -1,6 +1,7 @@
 """End-to-end runs with real agent processes over real Zenoh sessions."""
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -39,13 +40,17 @@ def test_network_run_equals_reference_and_leaves_no_process(tmp_path, scenario):
 
 
 def test_rt_priority_run_equals_reference(tmp_path):
-    # etcnet run --rt-priority: every agent's real-time phase under SCHED_FIFO, same results
+    # etcnet run --rt-priority: the records' path under SCHED_FIFO (every agent's transport
+    # threads, the supervisor's Zenoh threads), same results
     out, s = _run(tmp_path, "paper.toml", "--rt-priority", "5")
     assert_equal_to_reference(s)
     assert s["agents_lost"] == []
     for i in range(1, 7):
         log = (out / "agents" / f"agent-{i}.log").read_text()
-        assert "real-time phase under SCHED_FIFO at priority 5" in log, log
+        assert re.search(r"real-time phase: [1-9]\d* transport threads under SCHED_FIFO at "
+                         r"priority 5, the sender at 4", log), log
+    assert re.search(r"[1-9]\d* Zenoh threads under SCHED_FIFO at priority 5",
+                     (out / "log.txt").read_text())
 
 
 def test_rt_priority_is_refused_for_external_agents(tmp_path):

@@ -34,3 +34,27 @@ def test_router_exits_0_once_the_runs_supervisor_has_come_and_gone():
     finally:
         router.kill()
         router.wait()
+
+
+def test_router_under_rt_priority_puts_its_zenoh_threads_under_fifo():
+    import os
+
+    port = free_port()
+    router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l",
+                               f"tcp/127.0.0.1:{port}", "--rt-priority", "3"], cwd=REPO,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert "listening" in router.stdout.readline()
+        line = router.stdout.readline()
+        assert "Zenoh threads under SCHED_FIFO at priority 3" in line, line
+        task = f"/proc/{router.pid}/task"
+        policy = {}
+        for tid in os.listdir(task):
+            with open(f"{task}/{tid}/comm") as f:
+                policy[f.read().strip()] = os.sched_getscheduler(int(tid))
+        assert any(name.startswith("app-") for name in policy), policy
+        for name, p in policy.items():  # Zenoh's threads under FIFO, its Python threads not
+            assert (p == os.SCHED_FIFO) == name.startswith(("rx-", "tx-", "app-", "acc-", "net-")), policy
+    finally:
+        router.terminate()
+        router.wait(timeout=20)

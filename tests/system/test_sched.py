@@ -48,20 +48,67 @@ def test_check_leaves_the_thread_as_it_was():
     assert os.sched_getscheduler(0) == before
 
 
-def test_every_thread_switches_and_back():
-    stop = threading.Event()
-    helper = threading.Thread(target=stop.wait)
-    helper.start()
+def _named(name: str, ready: threading.Event, stop: threading.Event) -> None:
+    with open(f"/proc/self/task/{threading.get_native_id()}/comm", "w") as f:
+        f.write(name)  # as Zenoh names its runtimes' threads
+    ready.set()
+    stop.wait()
+
+
+def _helpers(*names: str) -> tuple[list[threading.Thread], threading.Event]:
+    stop, threads = threading.Event(), []
+    for name in names:
+        ready = threading.Event()
+        t = threading.Thread(target=_named, args=(name, ready, stop))
+        t.start()
+        ready.wait()
+        threads.append(t)
+    return threads, stop
+
+
+def test_the_other_threads_switch_and_back():
+    (helper,), stop = _helpers("app-0")
     try:
-        sched.realtime(3)
-        assert policies() == {os.SCHED_FIFO}
+        assert sched.others(3) >= 1
+        assert os.sched_getscheduler(helper.native_id) == os.SCHED_FIFO
         assert os.sched_getparam(helper.native_id).sched_priority == 3
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER  # the calling thread computes
         sched.ordinary()
         assert policies() == {os.SCHED_OTHER}
     finally:
         sched.ordinary()
         stop.set()
         helper.join()
+
+
+def test_only_zenoh_threads_switch_for_a_router():
+    (zenoh_thread, python_thread), stop = _helpers("rx-1", "python")
+    try:
+        assert sched.zenoh_threads(4) >= 1
+        assert os.sched_getscheduler(zenoh_thread.native_id) == os.SCHED_FIFO
+        assert os.sched_getscheduler(python_thread.native_id) == os.SCHED_OTHER
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    finally:
+        sched.ordinary()
+        stop.set()
+        zenoh_thread.join()
+        python_thread.join()
+
+
+def test_the_calling_thread_switches_and_back():
+    try:
+        sched.this_thread(2)
+        assert os.sched_getscheduler(0) == os.SCHED_FIFO
+        assert os.sched_getparam(0).sched_priority == 2
+        sched.this_thread(0)
+        assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    finally:
+        sched.ordinary()
+
+
+@pytest.mark.parametrize("given,sender", [(1, 1), (2, 1), (10, 9), (99, 98)])
+def test_the_sender_runs_just_below_the_path(given, sender):
+    assert sched.sender_priority(given) == sender
 
 
 class Clk:
@@ -73,12 +120,15 @@ class Clk:
 
 
 class Boundaries:
-    """A runtime of three boundaries that notes the calling thread's policy at each; the
-    driver's real-time loop sleeps to each deadline (1 ms apart) and takes them."""
+    """A runtime of three boundaries that notes the calling thread's policy at each, and that
+    of a thread named as Zenoh's; the driver's real-time loop takes them at once (the clock
+    stands still). The second boundary is an own event made ahead: its record is sent there
+    (``after_send``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, path_thread: int) -> None:
         self.phase, self.clk, self.seen, self.said = Phase.RUNNING, Clk(), [], []
-        self.s = 0
+        self.s, self.path_thread, self.path_seen = 0, path_thread, []
+        self.after_send = lambda: None
 
     def begin(self) -> None:
         pass
@@ -91,6 +141,9 @@ class Boundaries:
 
     next_wake = next_deadline
 
+    def event_made(self) -> bool:
+        return self.s == 1
+
     def catch_up(self, at: float = 0.0, mono: float | None = None) -> bool:
         return False  # no boundary is ever let pass here
 
@@ -98,29 +151,39 @@ class Boundaries:
         pass
 
     def on_time(self, now: float) -> None:
+        self.seen.append((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+        self.path_seen.append(os.sched_getscheduler(self.path_thread))
         if self.phase is Phase.RUNNING:
-            self.seen.append(os.sched_getscheduler(0))
             self.s += 1
+            if self.s == 2:
+                self.after_send()  # the event's record handed over
             if self.s == 3:
                 self.phase = Phase.FINISHING
         else:
-            self.seen.append(os.sched_getscheduler(0))
             self.phase = Phase.STOPPED
 
 
 @pytest.mark.parametrize("priority", [0, 7])
-def test_the_real_time_phase_alone_runs_under_fifo(priority):
+def test_the_record_path_alone_runs_under_fifo(priority):
     from agent.inbound import Inbound
 
-    rt = Boundaries()
+    (helper,), stop = _helpers("tx-0")
+    rt = Boundaries(helper.native_id)
     try:
         drive(rt, Inbound(), priority)
     finally:
         gc.unfreeze()  # the driver froze the heap at its start, as in an agent
-    want = os.SCHED_FIFO if priority else os.SCHED_OTHER
-    assert rt.seen == [want, want, want, os.SCHED_OTHER]  # the summary's boundary: ordinary
-    assert policies() == {os.SCHED_OTHER}
-    assert rt.said == ([f"real-time phase under SCHED_FIFO at priority {priority}"] if priority else [])
+        sched.ordinary()
+        stop.set()
+        helper.join()
+    other = (os.SCHED_OTHER, 0)
+    if priority:
+        # the sender just below the path, from the wake before its event to the send
+        assert rt.seen == [other, (os.SCHED_FIFO, 6), other, other]
+        assert rt.path_seen == [os.SCHED_FIFO] * 3 + [os.SCHED_OTHER]  # the summary's: ordinary
+        assert len(rt.said) == 1 and "at priority 7, the sender at 6" in rt.said[0], rt.said
+    else:
+        assert rt.seen == [other] * 4 and rt.path_seen == [os.SCHED_OTHER] * 4 and rt.said == []
 
 
 @pytest.mark.parametrize("flags,priority,coalesce", [([], 0, True), (["--rt-priority", "9"], 9, True),

@@ -163,6 +163,15 @@ def test_records_applied_before_an_own_event_change_nothing(tmp_path, steps_late
     ahead = sum(rt.core.counters.applied_ahead for rt in net.runtimes.values())
     events = sum(rt.core.counters.events for rt in net.runtimes.values())
     assert events > 200 and ahead > 5, (events, ahead)
+    # at latency 0 some records come before the receiver's boundary of their own stamp: they
+    # wait there for the next, and that boundary is taken from the plan all the same
+    # (AgentCore.quiet_ahead); at 0.3 of a step none comes so early (the phases: 1/4 at most)
+    waiting = sum(rt.core.counters.planned_waiting for rt in net.runtimes.values())
+    assert (waiting > 10) if not steps_late else (waiting == 0), waiting
+    # every event was made at the boundary before, those a record due at it had come to first
+    # too (applied there, the record made again: AgentRuntime._wake_step)
+    made = sum(rt.core.counters.made_ahead for rt in net.runtimes.values())
+    assert made == events, (made, events)
 
 
 def test_every_step_lets_no_boundary_pass(paper):

@@ -49,8 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--every-step", action="store_true",
                    help="agents wake at every boundary, even one with nothing to do")
     p.add_argument("--rt-priority", type=integer(1), metavar="P",
-                   help="the agents' real-time phase under SCHED_FIFO at priority P (1-99; root "
-                        "or CAP_SYS_NICE): no deadline waits behind an ordinary thread")
+                   help="the records' path under SCHED_FIFO at priority P (1-99; root or "
+                        "CAP_SYS_NICE): the agents' and this supervisor's Zenoh threads at P, a "
+                        "sender's main thread at P - 1 from the wake before its event to the send")
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of an unexpected error (always in log.txt)")
     p.add_argument("--clock-tolerance", type=number(minimum=0), metavar="SECONDS",
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
                       run_id=rid, clock_tolerance=args.clock_tolerance,
                       supervisor_grace=args.supervisor_grace, restart=args.restart,
                       launcher=args.launcher, join_timeout=args.join_timeout or max(60.0, float(sc.N)),
-                      agent_flags=flags)
+                      agent_flags=flags, rt_priority=args.rt_priority or 0)
     hosting = Hosting(ZenohFlags.of(args), args.secure, args.router_timeout, args.foxglove,
                       args.overwrite)
     set_title(f"supervisor run {rid} ({sc.name}, {sc.trigger.spec}, N = {sc.N})")
