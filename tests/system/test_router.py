@@ -13,13 +13,20 @@ from tests.lib.runs import REPO
 pytestmark = pytest.mark.slow
 
 
-def test_router_exits_0_once_the_runs_supervisor_has_come_and_gone():
+def _router(*flags: str) -> tuple[subprocess.Popen, int]:
+    """An ``etcnet router`` on a free port with ``flags``, once it says it listens."""
     port = free_port()
     router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l",
-                               f"tcp/127.0.0.1:{port}", "--exit-after-run", "r1"], cwd=REPO,
+                               f"tcp/127.0.0.1:{port}", *flags], cwd=REPO,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    line = router.stdout.readline()
+    assert "listening" in line, line
+    return router, port
+
+
+def test_router_exits_0_once_the_runs_supervisor_has_come_and_gone():
+    router, port = _router("--exit-after-run", "r1")
     try:
-        assert "listening" in router.stdout.readline()
         conf = make_config("client", [f"tcp/127.0.0.1:{port}"], [], None, [])
         with zenoh.open(conf) as s:
             # another run's supervisor coming and going is none of its business
@@ -39,12 +46,8 @@ def test_router_exits_0_once_the_runs_supervisor_has_come_and_gone():
 def test_router_under_rt_priority_puts_its_zenoh_threads_under_fifo():
     import os
 
-    port = free_port()
-    router = subprocess.Popen([sys.executable, "-m", "supervisor", "router", "-l",
-                               f"tcp/127.0.0.1:{port}", "--rt-priority", "3"], cwd=REPO,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    router, _port = _router("--rt-priority", "3")
     try:
-        assert "listening" in router.stdout.readline()
         line = router.stdout.readline()
         assert "Zenoh threads under SCHED_FIFO at priority 3" in line, line
         task = f"/proc/{router.pid}/task"
