@@ -73,7 +73,7 @@ def _realtime(rt: AgentRuntime, inbound: Inbound, rt_priority: int) -> None:
     this one just below it from the wake before an own event made ahead to its send. The
     summaries after it (65 KB each at N = 100) go out under the default scheduler, so that they
     cannot keep the supervisor from its core."""
-    boost = None
+    boost, after_send = None, rt.after_send
     if rt_priority:
         n = sched.others(rt_priority)
         boost = _Boost(sched.sender_priority(rt_priority))
@@ -90,12 +90,8 @@ def _realtime(rt: AgentRuntime, inbound: Inbound, rt_priority: int) -> None:
     finally:
         sys.setswitchinterval(interval)
         if boost is not None:
-            rt.after_send = _nothing
+            rt.after_send = after_send
             sched.ordinary()
-
-
-def _nothing() -> None:
-    pass
 
 
 class _Boost:
@@ -143,15 +139,16 @@ def _running(rt: AgentRuntime, inbound: Inbound, boost: _Boost | None = None) ->
 
     while rt.phase is Phase.RUNNING:
         due, wake = rt.next_deadline(), rt.next_wake()  # next_wake makes an own event ahead
+        made = rt.event_made()
         if boost is not None:
-            if rt.event_made():
+            if made:
                 boost.up()
             else:
                 boost.down()
         if held and held_until < wake:
             wake = held_until
         left = wake - monotonic()
-        if left > 0 and (wake > due or rt.event_made()):
+        if left > 0 and (wake > due or made):
             try:  # a stop (message or signal: its handler puts on the queue) wakes it at once
                 item = q.get(timeout=left if left < MAX_WAIT_S else MAX_WAIT_S)
             except queue.Empty:

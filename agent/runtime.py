@@ -213,7 +213,7 @@ class AgentRuntime:
             # the sending is left at its deadline (a step that made its record there woke cold
             # and took 0.3-0.4 ms to send it at N = 6: docs/performance.md)
             rec = self.core.prepare_event()
-            if rec is not None and self.core.pending and self.core.apply_ahead():
+            if rec is not None and self.core.apply_ahead():
                 rec = self.core.prepare_event()  # records due at the event came first: made again
             if rec is not None:
                 self.out.prepare(rec)

@@ -316,8 +316,7 @@ class AgentCore:
         """
         plan, due = self.plan, self.s + 1 - self.delay
         if (self.prepared is None or self.decide is not None or self.delay < 1 or not self.pending
-                or len(plan) != 1 or plan[0][3] is not None
-                or min(r.step for r in self.pending) != due):
+                or len(plan) != 1 or plan[0][3] is not None or self._known_before_due() != 0):
             return False
         before, waiting = dict(self.recv), len(self.pending)
         self._apply_due(due)
